@@ -1,0 +1,1 @@
+"""The ROS-free core of umanip_ros: data, models and the curation algorithm on numpy arrays."""
