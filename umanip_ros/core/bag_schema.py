@@ -1,0 +1,93 @@
+"""The bag schema: what a demonstration bag holds and how it becomes (state, action) samples.
+
+A demonstration bag is a rosbag2 directory (``metadata.yaml`` plus one ``.mcap`` file, or a
+``.db3`` file for sqlite3 storage) with two topics::
+
+    /lbr/command/twist  geometry_msgs/msg/Twist        the action: the velocity command relayed
+                                                       to the robot (unstamped)
+    /lbr/state/pose     geometry_msgs/msg/PoseStamped  the state: pose of lbr_link_ee in
+                                                       lbr_link_0 (header.frame_id 'lbr_link_0')
+
+Other topics may be present and are carried along unchanged.  Field names: a pose gives
+``x y z qx qy qz qw`` (position in m, orientation quaternion), a twist gives ``vx vy vz wx wy wz``
+(m/s, rad/s).  The state is any selection of pose fields (default ``x y``), the action any
+selection of twist fields (default ``vx vy``).  Time base: every message's bag log (receive) time
+in ns.  Each command is one sample; its state is the pose linearly interpolated at the command's
+log time, and commands before the first or after the last pose are dropped.  Demonstrations: one
+bag is one demonstration (the recorder writes one bag per demonstration), and inside a bag a gap of
+more than ``MAX_GAP_S`` = 0.5 s between two commands starts a new one.  Idle commands: the leading
+and trailing runs of all-zero commands of a demonstration (the teacher had not started yet or had
+let go) are not samples.  A curated bag (written by ``bagio.write_curated``) is marked in its
+``metadata.yaml`` custom data with ``CURATED_KEY``; its command topic holds exactly the kept
+samples, so no command of it is dropped as idle.  Storage: MCAP by default, sqlite3 read and
+written too.
+"""
+
+import functools
+
+from rosbags.rosbag2 import StoragePlugin
+from rosbags.typesys import Stores, get_typestore
+
+from umanip_ros.core.errors import ConfigError
+
+COMMAND_TOPIC = '/lbr/command/twist'
+COMMAND_TYPE = 'geometry_msgs/msg/Twist'
+POSE_TOPIC = '/lbr/state/pose'
+POSE_TYPE = 'geometry_msgs/msg/PoseStamped'
+POSE_FRAME = 'lbr_link_0'
+EE_FRAME = 'lbr_link_ee'
+
+POSE_FIELDS = ('x', 'y', 'z', 'qx', 'qy', 'qz', 'qw')
+TWIST_FIELDS = ('vx', 'vy', 'vz', 'wx', 'wy', 'wz')
+DEFAULT_STATE = ('x', 'y')
+DEFAULT_ACTION = ('vx', 'vy')
+
+MAX_GAP_S = 0.5
+
+STORAGE_PLUGINS = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
+STORAGE_SUFFIXES = {'mcap': '.mcap', 'sqlite3': '.db3'}
+DEFAULT_STORAGE = 'mcap'
+
+CURATED_KEY = 'umanip_ros.curated'
+
+
+@functools.cache
+def typestore():
+    """The ROS 2 Jazzy typestore, built once (building it takes a noticeable moment)."""
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+def storage_plugin(storage):
+    """The rosbags storage plugin of a storage name (``'mcap'`` or ``'sqlite3'``)."""
+    try:
+        return STORAGE_PLUGINS[storage]
+    except (KeyError, TypeError):
+        raise ConfigError(f'storage: expected one of {sorted(STORAGE_PLUGINS)}, '
+                          f'got {storage!r}') from None
+
+
+def field_columns(names, allowed, what):
+    """Column indices of ``names`` among ``allowed`` (``POSE_FIELDS`` or ``TWIST_FIELDS``).
+
+    Parameters
+    ----------
+    names : sequence of str
+        The selected fields, at least one, no repeats, in the order the columns should have.
+    allowed : tuple of str
+        The field names of the message.
+    what : str
+        The parameter name, for the error message (e.g. ``'state_names'``).
+
+    Returns
+    -------
+    names : tuple of str
+    columns : list of int
+    """
+    if isinstance(names, str):
+        names = (names,)
+    names = tuple(names)
+    unknown = [n for n in names if n not in allowed]
+    if not names or unknown or len(set(names)) != len(names):
+        raise ConfigError(f'{what}: expected one or more distinct names out of {allowed}, '
+                          f'got {names}')
+    return names, [allowed.index(n) for n in names]
