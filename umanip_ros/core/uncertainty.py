@@ -1,0 +1,115 @@
+"""Aleatoric uncertainty of demonstration data with a split network (paper, Section III-A).
+
+Two branches read the same (normalised) state: the mean branch predicts the action and is trained
+first with the mean-squared error, then frozen; the variance branch ends in a softplus, so every
+predicted variance is positive, and is trained with the Gaussian negative log-likelihood around the
+frozen mean.  Training the halves one after the other is what the paper does for speed and
+stability; both converge to the same mean.  The per-dimension variances form a diagonal
+covariance whose Frobenius norm is the scalar uncertainty of a sample.
+"""
+
+import numpy as np
+import torch
+from torch import nn
+
+from umanip_ros.core import nets
+from umanip_ros.core.normalize import check_xy
+
+#: Keeps the NLL finite where the data happen to be exactly consistent.
+MIN_VARIANCE = 1e-4
+
+
+class SplitNetwork(nn.Module):
+    """Mean branch and softplus variance branch over one set of inputs."""
+
+    def __init__(self, n_in, n_out, hidden=(64, 64)):
+        super().__init__()
+        self.mean = nets.mlp(n_in, n_out, hidden)
+        self.variance_branch = nets.mlp(n_in, n_out, hidden)
+
+    def variance(self, x):
+        return nn.functional.softplus(self.variance_branch(x)) + MIN_VARIANCE
+
+    def forward(self, x):
+        return self.mean(x), self.variance(x)
+
+
+class AleatoricUncertainty:
+    """Estimate the aleatoric uncertainty of every (state, action) sample.
+
+    Inputs are expected to be normalised already (see ``umanip_ros.core.normalize``): the
+    uncertainty is a variance in the units of the actions it is given.
+
+    Parameters
+    ----------
+    hidden : tuple of int
+        Hidden layer widths of each branch.
+    mean_steps, variance_steps : int
+        Minibatch steps for the MSE phase and the NLL phase.
+    batch_size : int
+    lr : float
+    random_state : int
+    progress : callable, optional
+        Passed to ``nets.train``.
+
+    Attributes
+    ----------
+    network_ : SplitNetwork
+    mse_ : float
+        Final training MSE of the mean branch.
+    nll_ : float
+        Final training NLL of the variance branch.
+    """
+
+    def __init__(self, hidden=(64, 64), mean_steps=1500, variance_steps=1500, batch_size=512,
+                 lr=3e-3, random_state=0, progress=None):
+        self.hidden = hidden
+        self.mean_steps = mean_steps
+        self.variance_steps = variance_steps
+        self.batch_size = batch_size
+        self.lr = lr
+        self.random_state = random_state
+        self.progress = progress
+
+    def fit(self, states, actions):
+        states, actions, _ = check_xy(states, actions)
+        gen = nets.seed_everything(self.random_state)
+        net = SplitNetwork(states.shape[1], actions.shape[1], tuple(self.hidden))
+        x, y = nets.to_tensor(states), nets.to_tensor(actions)
+
+        mse = nn.MSELoss()
+        self.mse_ = nets.train(net.mean.parameters(), lambda xb, yb: mse(net.mean(xb), yb),
+                               (x, y), self.mean_steps, self.batch_size, self.lr, gen,
+                               self.progress, 'uncertainty: mean head (MSE)')
+        for p in net.mean.parameters():
+            p.requires_grad_(False)
+        with torch.no_grad():
+            mu = net.mean(x)
+        nll = nn.GaussianNLLLoss(eps=MIN_VARIANCE)
+        self.nll_ = nets.train(net.variance_branch.parameters(),
+                               lambda xb, mb, yb: nll(mb, yb, net.variance(xb)),
+                               (x, mu, y), self.variance_steps, self.batch_size, self.lr, gen,
+                               self.progress, 'uncertainty: variance head (NLL)')
+        self.network_ = net
+        return self
+
+    def variances(self, states):
+        """Per-dimension predicted variances, shape (N, da)."""
+        states = np.asarray(states, dtype=np.float64)
+        with torch.no_grad():
+            out = [self.network_.variance(nets.to_tensor(states[i:i + 65536])).numpy()
+                   for i in range(0, len(states), 65536)]
+        return np.concatenate(out).astype(np.float64)
+
+    def predict_mean(self, states):
+        return nets.predict_batched(self.network_.mean, np.asarray(states)).astype(np.float64)
+
+    def uncertainty(self, states):
+        """Frobenius norm of the diagonal covariance at each state, shape (N,)."""
+        return frobenius_uncertainty(self.variances(states))
+
+
+def frobenius_uncertainty(variances):
+    """Combine per-dimension variances into one scalar: ``||diag(var)||_F = sqrt(sum var^2)``."""
+    variances = np.asarray(variances, dtype=np.float64)
+    return np.sqrt(np.sum(variances ** 2, axis=1))
