@@ -103,13 +103,27 @@ def mean_nn_distance(states, episodes=None):
     if episodes is None or len(np.unique(episodes)) < 2:
         d, _ = cKDTree(states).query(states, k=2)
         return float(np.mean(d[:, 1]))
-    total, count = 0.0, 0
-    for e in np.unique(episodes):
-        inside = episodes == e
-        d, _ = cKDTree(states[~inside]).query(states[inside], k=1)
-        total += float(np.sum(d))
-        count += int(np.sum(inside))
-    return total / count
+    tree = cKDTree(states)
+    dist = np.full(len(states), np.inf)
+    todo = np.arange(len(states))
+    k = 16
+    # Ask for ever more neighbours until one from another demonstration turns up; only the
+    # samples still without one are asked again.
+    while len(todo) and k <= 1024:
+        k_eff = min(k, len(states))
+        d, i = tree.query(states[todo], k=k_eff)
+        other = episodes[i] != episodes[todo][:, None]
+        found = other.any(axis=1)
+        first = np.argmax(other, axis=1)
+        dist[todo[found]] = d[found, first[found]]
+        todo = todo[~found]
+        if k_eff == len(states):
+            break
+        k *= 4
+    for e in np.unique(episodes[todo]):
+        rows = todo[episodes[todo] == e]
+        dist[rows] = cKDTree(states[episodes != e]).query(states[rows], k=1)[0]
+    return float(np.mean(dist))
 
 
 def cluster_uncertain(states, uncertain, radius, min_samples=3):
@@ -209,21 +223,21 @@ def branch_span(in_cluster, agrees, run=5):
     return np.arange(start, min(end, n))
 
 
-def agreement(states, actions, ref_states, ref_actions, radius, tol):
-    """Whether each sample has kept neighbours within ``radius`` with a mean action within tol."""
-    agrees = np.zeros(len(states), dtype=bool)
-    if len(ref_states) == 0:
-        return agrees
-    tree = cKDTree(ref_states)
-    k = min(8, len(ref_states))
+def agreement(states, actions, tree, ref_actions, radius, tol):
+    """Whether each sample has kept neighbours within ``radius`` with a mean action within tol.
+
+    ``tree`` is a ``cKDTree`` over the kept samples' states, ``ref_actions`` their actions.
+    """
+    if tree is None or tree.n == 0:
+        return np.zeros(len(states), dtype=bool)
+    k = min(8, tree.n)
     dist, idx = tree.query(states, k=k, distance_upper_bound=radius)
     dist, idx = dist.reshape(len(states), k), idx.reshape(len(states), k)
     found = np.isfinite(dist)
     n_found = found.sum(axis=1)
     safe = np.where(found, idx, 0)
     mean = (ref_actions[safe] * found[..., None]).sum(axis=1) / np.maximum(n_found, 1)[:, None]
-    agrees = (n_found > 0) & (np.linalg.norm(actions - mean, axis=1) <= tol)
-    return agrees
+    return (n_found > 0) & (np.linalg.norm(actions - mean, axis=1) <= tol)
 
 
 # ----------------------------------------------------------------------------- the estimator
@@ -390,11 +404,13 @@ class ConflictResolver:
         accepted = [e for e, c in chosen_by.items() if c == 0]
         cluster.rejected_episodes = rejected
         ref = keep & np.isin(episodes, accepted)
+        tree = cKDTree(zs[ref]) if ref.any() else None
         tol = 3.0 * self.r if self.rejoin_tol is None else self.rejoin_tol
+        kept_rows = np.flatnonzero(keep & np.isin(episodes, rejected))
         drop = []
         for e in rejected:
-            rows = np.flatnonzero((episodes == e) & keep)
-            agrees = agreement(zs[rows], za[rows], zs[ref], za[ref], radius, tol)
+            rows = kept_rows[episodes[kept_rows] == e]
+            agrees = agreement(zs[rows], za[rows], tree, za[ref], radius, tol)
             span = branch_span(np.isin(rows, region), agrees)
             drop.append(rows[span])
         return np.concatenate(drop) if drop else np.zeros(0, dtype=np.int64)
