@@ -1,0 +1,240 @@
+"""Scenario files: every shipped one loads, bad ones name the key, the metric queries are right."""
+
+import copy
+import math
+from dataclasses import fields
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from umanip_ros.core.errors import ConfigError
+from umanip_ros.core.scenario import (Box, Circle, EvaluationConfig, Scenario, TeacherConfig,
+                                      list_scenarios, load_scenario)
+
+REPO = Path(__file__).resolve().parents[2]
+SHIPPED = sorted(p.stem for p in (REPO / 'config' / 'scenarios').glob('*.yaml'))
+
+
+@pytest.fixture(autouse=True)
+def share_dir(monkeypatch):
+    # Resolve bare scenario names in this checkout whether or not the package is installed.
+    monkeypatch.setenv('UMANIP_SHARE_DIR', str(REPO))
+
+
+def test_the_paper_scenarios_and_our_own_are_shipped():
+    assert {'one_obstacle', 'two_obstacles'} <= set(SHIPPED)
+    assert len(SHIPPED) >= 4
+    assert list_scenarios() == SHIPPED
+
+
+@pytest.mark.parametrize('name', SHIPPED)
+def test_every_shipped_scenario_loads(name):
+    sc = load_scenario(name)
+    assert sc.name == name
+    assert sc.source.endswith(f'{name}.yaml')
+    assert sc.routes and sc.demonstrations >= 1
+    # The same file loads by path too.
+    assert load_scenario(REPO / 'config' / 'scenarios' / f'{name}.yaml').name == name
+
+
+def test_scenario_1_matches_the_paper():
+    sc = load_scenario('one_obstacle')
+    np.testing.assert_allclose(sc.start.center, [0.9, 0.0])
+    np.testing.assert_allclose(sc.goal.center, [-0.8, 0.0])
+    assert len(sc.obstacles) == 1 and sc.demonstrations == 10
+    assert sorted(sc.route_names) == ['left', 'right']
+    # The first leg of each route runs at 45 degrees toward -x, to opposite sides in y.
+    for r, sign in ((sc.route('left'), 1), (sc.route('right'), -1)):
+        leg = r.waypoints[0] - sc.start.center
+        assert leg[0] < 0 and np.sign(leg[1]) == sign
+        assert math.degrees(math.atan2(abs(leg[1]), -leg[0])) == pytest.approx(45.0, abs=1.0)
+    # The straight line from start to goal runs through the box.
+    line = np.linspace(sc.start.center, sc.goal.center, 50)
+    assert sc.collides(sc.to_plane(line), clearance=0.0).any()
+
+
+def test_scenario_2_matches_the_paper():
+    sc = load_scenario('two_obstacles')
+    np.testing.assert_allclose(sc.start.center, [0.0, -0.9])
+    np.testing.assert_allclose(sc.goal.center, [0.0, 0.9])
+    assert len(sc.obstacles) == 2 and sc.demonstrations == 8 and len(sc.routes) == 4
+    for r in sc.routes:
+        # Every route meets the others between the obstacles, at (0, 0).
+        assert np.min(np.linalg.norm(r.waypoints, axis=1)) < 1e-9
+    firsts = {np.sign(r.waypoints[0][0]) for r in sc.routes}
+    assert firsts == {-1.0, 1.0}
+
+
+@pytest.mark.parametrize('name', ['one_obstacle', 'two_obstacles'])
+def test_paper_scenarios_spell_out_the_defaults(name):
+    # One home for defaults: the dataclass and the paper's files agree.
+    sc = load_scenario(name)
+    assert sc.teacher == TeacherConfig()
+    assert sc.evaluation == EvaluationConfig()
+    raw = yaml.safe_load((REPO / 'config' / 'scenarios' / f'{name}.yaml').read_text())
+    assert set(raw['teacher']) == {f.name for f in fields(TeacherConfig)}
+    assert set(raw['evaluation']) == {f.name for f in fields(EvaluationConfig)}
+    assert sc.plane.scale == 0.2
+    np.testing.assert_allclose(sc.plane.origin, [0.55, 0.0, 0.30])
+
+
+def test_round_trip_through_dict():
+    sc = load_scenario('two_obstacles')
+    again = Scenario.from_dict(sc.to_dict(), source='copy')
+    assert again.to_dict() == sc.to_dict()
+
+
+# --------------------------------------------------------------------------- bad files
+
+def _valid():
+    return yaml.safe_load((REPO / 'config' / 'scenarios' / 'one_obstacle.yaml').read_text())
+
+
+def _mutations():
+    def drop(key):
+        def f(d):
+            del d[key]
+        return f
+
+    def put(path, value):
+        def f(d):
+            node = d
+            for k in path[:-1]:
+                node = node[k]
+            node[path[-1]] = value
+        return f
+
+    return [
+        ('missing goal', drop('goal'), 'goal: missing required key'),
+        ('start centre of 3', put(['start', 'center'], [0.9, 0.0, 0.0]),
+         'start.center: expected a list of 2 numbers'),
+        ('negative radius', put(['goal', 'radius'], -0.1), 'goal.radius: expected a number > 0'),
+        ('string scale', put(['plane', 'scale'], 'big'), 'plane.scale: expected a finite number'),
+        ('unknown obstacle', put(['obstacles', 0, 'type'], 'triangle'),
+         "obstacles[0].type: expected one of ['box', 'circle']"),
+        ('negative half extent', put(['obstacles', 0, 'half_extent'], [0.1, -0.2]),
+         'obstacles[0].half_extent[1]: expected a number >= 0'),
+        ('waypoint in obstacle', put(['routes', 0, 'waypoints'], [[0.05, 0.0]]),
+         "routes[0] ('left').waypoints[0]: [0.05, 0.0] lies inside obstacles[0]"),
+        ('leg through obstacle', put(['routes', 1, 'waypoints'], [[0.5, -0.05]]),
+         "routes[1] ('right').waypoints: the leg from waypoint 0"),
+        ('typo in teacher', put(['teacher', 'speeed'], 0.05), 'teacher.speeed: unknown key'),
+        ('typo at top', put(['demonstration'], 3), 'demonstration: unknown key'),
+        ('duplicate route', put(['routes', 1, 'name'], 'left'),
+         'routes[1].name: expected a name no other route has'),
+        ('no routes', put(['routes'], []), 'routes: expected a non-empty list'),
+        ('float demos', put(['demonstrations'], 2.5), 'demonstrations: expected an integer >= 1'),
+        ('teacher too fast', put(['teacher', 'speed'], 0.5),
+         'teacher.speed: expected at most evaluation.max_speed'),
+        ('bad route choice', put(['teacher', 'route_choice'], 'alternate'),
+         "teacher.route_choice: expected one of ['quota', 'random']"),
+        ('goal in obstacle', put(['goal', 'center'], [0.1, 0.0]),
+         'goal: the goal region overlaps obstacles[0]'),
+        ('start on obstacle', put(['start', 'half_extent'], [0.7, 0.1]),
+         'start: the start region overlaps obstacles[0]'),
+        ('bool seed', put(['evaluation', 'seed'], True), 'evaluation.seed: expected an integer'),
+    ]
+
+
+@pytest.mark.parametrize('label,mutate,message', _mutations(), ids=[m[0] for m in _mutations()])
+def test_bad_files_name_the_file_and_key(tmp_path, label, mutate, message):
+    data = copy.deepcopy(_valid())
+    mutate(data)
+    path = tmp_path / 'broken.yaml'
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError) as err:
+        load_scenario(path)
+    assert str(path) in str(err.value)
+    assert message in str(err.value)
+
+
+def test_unreadable_files(tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('plane: {origin: [0.5\n')
+    with pytest.raises(ConfigError, match='not valid YAML'):
+        load_scenario(bad)
+    listy = tmp_path / 'list.yaml'
+    listy.write_text('- 1\n- 2\n')
+    with pytest.raises(ConfigError, match='top level: expected a mapping'):
+        load_scenario(listy)
+    with pytest.raises(ConfigError, match='one_obstacle'):
+        load_scenario('no_such_scenario')
+
+
+# --------------------------------------------------------------------------- geometry
+
+def test_plane_mapping_and_round_trip():
+    sc = load_scenario('one_obstacle')
+    np.testing.assert_allclose(sc.to_plane([0.0, 0.0]), [0.55, 0.0])
+    np.testing.assert_allclose(sc.to_plane([[1.0, -1.0], [-0.5, 0.25]]),
+                               [[0.75, -0.2], [0.45, 0.05]])
+    np.testing.assert_allclose(sc.to_plane3([1.0, 1.0]), [0.75, 0.2, 0.30])
+    uv = np.random.default_rng(0).uniform(-1, 1, (100, 2))
+    np.testing.assert_allclose(sc.from_plane(sc.to_plane(uv)), uv, atol=1e-12)
+    np.testing.assert_allclose(sc.goal_center_m, [0.55 - 0.16, 0.0])
+    assert sc.goal_radius_m == pytest.approx(0.016)
+
+
+def test_box_and_circle_signed_distance():
+    box = Box(np.array([0.0, 0.0]), np.array([0.2, 0.1]))
+    d = box.signed_distance(np.array([[0.0, 0.0], [0.5, 0.0], [0.5, 0.5], [0.1, 0.05]]))
+    np.testing.assert_allclose(d, [-0.1, 0.3, math.hypot(0.3, 0.4), -0.05])
+    circle = Circle(np.array([1.0, 0.0]), 0.5)
+    np.testing.assert_allclose(circle.signed_distance(np.array([[1.0, 0.0], [2.0, 0.0]])),
+                               [-0.5, 0.5])
+    assert circle.contains(np.array([1.59, 0.0]), margin=0.1)
+    assert not circle.contains(np.array([1.61, 0.0]), margin=0.1)
+
+
+def test_collides_on_known_points():
+    sc = load_scenario('one_obstacle')   # box centre (0.05, 0), half extent (0.15, 0.2) units
+    centre = sc.to_plane([0.05, 0.0])
+    right_edge = sc.to_plane([0.2, 0.0])
+    gap = np.array([0.02, 0.0])
+    pts = np.stack([centre, right_edge + gap, right_edge + 2 * gap, sc.start_center_m])
+    assert sc.collides(pts).tolist() == [True, True, False, False]      # clearance 0.03 m
+    assert sc.collides(pts, clearance=0.0).tolist() == [True, False, False, False]
+    np.testing.assert_allclose(sc.signed_distance(pts[1:3]), [0.02, 0.04], atol=1e-12)
+    assert sc.collides(centre) and sc.collides(centre).shape == ()
+
+
+def test_in_goal_in_start_and_start_sampling():
+    sc = load_scenario('one_obstacle')
+    g, r = sc.goal_center_m, sc.goal_radius_m
+    pts = np.stack([g, g + [0.9 * r, 0.0], g + [0.0, 1.1 * r], sc.start_center_m])
+    assert sc.in_goal(pts).tolist() == [True, True, False, False]
+    starts = sc.sample_starts(200, 3)
+    assert starts.shape == (200, 2) and sc.in_start(starts).all()
+    np.testing.assert_array_equal(starts, sc.sample_starts(200, 3))
+    assert not np.allclose(starts, sc.sample_starts(200, 4))
+    # The region is a box of +-0.04 x +-0.12 units: samples fill it.
+    span = (starts.max(axis=0) - starts.min(axis=0)) / sc.plane.scale
+    assert span[0] > 0.07 and span[1] > 0.2
+
+
+@pytest.mark.parametrize('name', SHIPPED)
+def test_bounds_hold_all_geometry(name):
+    sc = load_scenario(name)
+    xmin, xmax, ymin, ymax = sc.bounds_m()
+    pts = [sc.goal_center_m, sc.start_center_m] + [sc.route_m(r) for r in sc.route_names]
+    pts = np.vstack(pts)
+    assert (pts[:, 0] > xmin).all() and (pts[:, 0] < xmax).all()
+    assert (pts[:, 1] > ymin).all() and (pts[:, 1] < ymax).all()
+
+
+def test_dict_scenario_with_a_circle_and_defaults():
+    sc = Scenario.from_dict({
+        'plane': {'origin': [0.5, 0.1, 0.3], 'scale': 0.2},
+        'start': {'center': [-1.0, 0.0], 'half_extent': [0.0, 0.0]},
+        'goal': {'center': [1.0, 0.0], 'radius': 0.1},
+        'obstacles': [{'type': 'circle', 'center': [0.0, 0.0], 'radius': 0.2}],
+        'routes': [{'name': 'up', 'waypoints': [[0.0, 0.8]]}],
+    }, default_name='tiny')
+    assert sc.name == 'tiny' and sc.teacher == TeacherConfig() and sc.demonstrations == 10
+    assert sc.route('up').weight == 1.0
+    # Radius 0.2 units + clearance 0.03 m (0.15 units).
+    assert sc.collides(sc.to_plane([0.0, 0.34])) and not sc.collides(sc.to_plane([0.0, 0.36]))
+    with pytest.raises(ConfigError, match="no route 'down'"):
+        sc.route('down')
