@@ -1,0 +1,19 @@
+# Parameters of the curator node (ros2 run umanip_ros curator --ros-args --params-file ...).
+# The curation defaults here must equal umanip_ros/core/config.py's CurationParams (a test checks).
+curator:
+  ros__parameters:
+    bag_path: ''          # bag or session folder to curate (inside data_root)
+    output_dir: ''        # where curated bags, report, plots and policy go (inside data_root)
+    data_root: ''         # paths outside it are refused
+    tau: 0.4              # uncertainty threshold
+    m: 6.0                # DBSCAN radius = m * eps
+    r: 0.1                # radius of the kept action choice around a_s
+    bandwidth: 0.15       # Gaussian KDE bandwidth
+    min_samples: 3        # DBSCAN min points; smallest cluster / action choice
+    variant: consistent   # or: paper (exactly Algorithm 1)
+    max_passes: 4
+    random_state: 0
+    state_names: [x, y]
+    action_names: [vx, vy]
+    uncertainty_steps: 1500
+    policy_steps: 3000

@@ -1,0 +1,133 @@
+#!/usr/bin/env python3
+"""Benchmark: curation time and peak memory for 1k to 1M samples, and policy inference latency.
+
+Each size runs in a fresh subprocess, so that its peak resident memory (``ru_maxrss``) is its
+own.  The samples are scripted-teacher demonstrations of the one-obstacle scenario (about 870
+samples each, conflicting near the start), so the numbers include real conflict clusters.
+"Curation" is what the curator does after reading the bags: uncertainty estimation, clustering,
+KDE, removal (all passes of the default variant) and retraining the BC policy on what is kept.
+A separate row times the whole job on 10 demonstrations from bags on disk (read, curate, write
+the curated bags, train both policies, plots, report).
+
+Usage: ``python scripts/benchmark.py [--sizes 1000 10000 100000 1000000] [--json FILE]``
+"""
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+import timeit
+
+
+def synthetic(n, seed=0):
+    """Exactly ``n`` samples of scripted-teacher demonstrations (states, actions, episodes)."""
+    from umanip_ros.core.scenario import load_scenario
+    from umanip_ros.core.teacher import generate_demonstrations, to_dataset
+    scenario = load_scenario('one_obstacle')
+    demos = max(2, n // 800)
+    while True:
+        ds = to_dataset(generate_demonstrations(scenario, n=demos, seed=seed))
+        if len(ds) >= n:
+            return ds.states[:n], ds.actions[:n], ds.episodes[:n]
+        demos = int(demos * n / len(ds)) + 2
+
+
+def run_size(n, variant):
+    from umanip_ros.core.policy import BCPolicy
+    from umanip_ros.core.resolver import ConflictResolver
+    s, a, e = synthetic(n)
+    t0 = time.perf_counter()
+    res = ConflictResolver(variant=variant).fit(s, a, e)
+    t1 = time.perf_counter()
+    BCPolicy().fit(s[res.keep_], a[res.keep_])
+    t2 = time.perf_counter()
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return {'samples': int(len(s)), 'demonstrations': int(e.max() + 1), 'variant': variant,
+            'resolve_s': round(t1 - t0, 2), 'retrain_s': round(t2 - t1, 2),
+            'total_s': round(t2 - t0, 2), 'peak_mb': round(peak_mb),
+            'conflict_clusters': len(res.conflict_clusters_),
+            'removed': int((~res.keep_).sum())}
+
+
+def run_pipeline():
+    from umanip_ros.core.experiment import write_demonstration_bags
+    from umanip_ros.core.pipeline import curate
+    from umanip_ros.core.scenario import load_scenario
+    from umanip_ros.core.teacher import generate_demonstrations
+    scenario = load_scenario('one_obstacle')
+    with tempfile.TemporaryDirectory() as tmp:
+        write_demonstration_bags(generate_demonstrations(scenario, n=10), scenario,
+                                 os.path.join(tmp, 'session'))
+        t0 = time.perf_counter()
+        summary = curate([os.path.join(tmp, 'session')], os.path.join(tmp, 'out'))
+        total = time.perf_counter() - t0
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return {'samples': summary['counts']['samples'], 'total_s': round(total, 2),
+            'durations': summary['durations'], 'peak_mb': round(peak_mb)}
+
+
+def latency():
+    from umanip_ros.core.policy import BCPolicy, MDNPolicy
+    s, a, _ = synthetic(10000)
+    out = {}
+    for name, cls in (('bc', BCPolicy), ('mdn', MDNPolicy)):
+        policy = cls(steps=200).fit(s, a)
+        x = s[123].copy()
+        timer = timeit.Timer(lambda: policy.predict(x))
+        loops = 20000
+        best = min(timer.repeat(repeat=5, number=loops)) / loops
+        out[name + '_us'] = round(best * 1e6, 2)
+    return out
+
+
+def child(kind, arg):
+    result = {'size': lambda: run_size(int(arg), 'consistent'),
+              'paper': lambda: run_size(int(arg), 'paper'),
+              'pipeline': run_pipeline, 'latency': latency}[kind]()
+    print(json.dumps(result))
+
+
+def spawn(kind, arg=''):
+    out = subprocess.run([sys.executable, __file__, '--child', kind, str(arg)],
+                         check=True, capture_output=True, text=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--sizes', type=int, nargs='+', default=[1000, 10000, 100000, 1000000])
+    parser.add_argument('--json', help='also write the results to this file')
+    parser.add_argument('--child', nargs=2, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child:
+        return child(*args.child)
+
+    results = {'sizes': []}
+    print(f'{"samples":>9s} {"demos":>6s} {"resolve s":>10s} {"retrain s":>10s} '
+          f'{"total s":>8s} {"peak MB":>8s} {"clusters":>8s} {"removed":>8s}', flush=True)
+    for n in args.sizes:
+        r = spawn('size', n)
+        results['sizes'].append(r)
+        print(f'{r["samples"]:>9d} {r["demonstrations"]:>6d} {r["resolve_s"]:>10.2f} '
+              f'{r["retrain_s"]:>10.2f} {r["total_s"]:>8.2f} {r["peak_mb"]:>8d} '
+              f'{r["conflict_clusters"]:>8d} {r["removed"]:>8d}', flush=True)
+    r = spawn('pipeline')
+    results['pipeline_10_demos'] = r
+    print(f'\nwhole job on 10 demonstrations from bags ({r["samples"]} samples): '
+          f'{r["total_s"]:.2f} s, peak {r["peak_mb"]} MB; stages: {r["durations"]}', flush=True)
+    r = spawn('latency')
+    results['inference'] = r
+    print(f'policy inference, one state (numpy): BC {r["bc_us"]:.1f} us, '
+          f'MDN {r["mdn_us"]:.1f} us per step', flush=True)
+    if args.json:
+        with open(args.json, 'w') as f:
+            json.dump(results, f, indent=2)
+
+
+if __name__ == '__main__':
+    sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    main()

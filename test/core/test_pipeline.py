@@ -1,0 +1,100 @@
+"""The curation job end to end on bags on disk, the ``umanip`` CLI and the offline experiment."""
+
+import hashlib
+import json
+
+import numpy as np
+import pytest
+
+from umanip_ros import cli
+from umanip_ros.core import bagio
+from umanip_ros.core.config import CurationParams
+from umanip_ros.core.errors import ConfigError
+from umanip_ros.core.experiment import format_table, run_scenario, write_demonstration_bags
+from umanip_ros.core.pipeline import curate
+from umanip_ros.core.policy import load_policy
+from umanip_ros.core.scenario import load_scenario
+from umanip_ros.core.teacher import generate_demonstrations
+
+SMALL = dict(uncertainty_steps=300, policy_steps=300)
+
+
+@pytest.fixture(scope='module')
+def session(tmp_path_factory):
+    scenario = load_scenario('one_obstacle')
+    demos = generate_demonstrations(scenario, n=6, seed=3)
+    folder = tmp_path_factory.mktemp('session') / 'session_1'
+    write_demonstration_bags(demos, scenario, folder)
+    return folder
+
+
+def _hashes(folder):
+    return {p.relative_to(folder): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob('*')) if p.is_file()}
+
+
+def test_curate_writes_everything_and_leaves_the_input_alone(session, tmp_path):
+    before = _hashes(session)
+    out = tmp_path / 'out'
+    summary = curate([session], out, CurationParams(**SMALL))
+    assert _hashes(session) == before
+
+    report = json.loads((out / 'report.json').read_text())
+    assert report['counts'] == summary['counts']
+    counts = report['counts']
+    assert counts['demonstrations'] == 6
+    assert counts['kept'] + counts['removed'] == counts['samples']
+    assert sum(d['removed'] for d in report['removed_per_demonstration']) == counts['removed']
+    assert report['parameters']['tau'] == 0.4
+    for name in ('uncertainty.png', 'clusters.png', 'vector_field.png'):
+        assert (out / name).stat().st_size > 10_000
+    assert len(list(out.glob('density_cluster_*.png'))) == counts['conflict_clusters']
+
+    kept = bagio.read_dataset([out / 'bags'])
+    assert len(kept) == counts['kept']
+    policy = load_policy(out / 'policy')
+    assert policy.predict(np.array([0.7, 0.0])).shape == (2,)
+
+
+def test_curate_refuses_to_write_into_its_input_or_a_full_folder(session, tmp_path):
+    with pytest.raises(ConfigError, match='overlaps the input'):
+        curate([session], session / 'out', CurationParams(**SMALL))
+    full = tmp_path / 'full'
+    full.mkdir()
+    (full / 'x').write_text('x')
+    with pytest.raises(ConfigError, match='not empty'):
+        curate([session], full, CurationParams(**SMALL))
+
+
+def test_cli_reports_a_bad_input_in_one_line(tmp_path, capsys):
+    assert cli.main(['curate', str(tmp_path / 'nope'), '--out', str(tmp_path / 'o')]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith('umanip: error:') and 'nope' in err
+
+
+def test_cli_rejects_a_bad_parameter(session, tmp_path, capsys):
+    assert cli.main(['curate', str(session), '--out', str(tmp_path / 'o'), '--tau', '-2']) == 1
+    assert 'tau' in capsys.readouterr().err
+
+
+def test_cli_generate_and_curate(tmp_path, capsys):
+    assert cli.main(['generate', 'two_obstacles', '--out', str(tmp_path / 's'),
+                     '--demos', '4']) == 0
+    assert len(bagio.find_bags([tmp_path / 's'])) == 4
+    assert cli.main(['curate', str(tmp_path / 's'), '--out', str(tmp_path / 'c'),
+                     '--variant', 'paper']) == 0
+    out = capsys.readouterr()
+    assert 'conflict cluster' in out.out and 'steps' in out.err   # progress is shown
+    assert json.loads((tmp_path / 'c' / 'report.json').read_text())['parameters'][
+        'variant'] == 'paper'
+
+
+def test_offline_experiment_runs_every_policy(tmp_path):
+    entry = run_scenario(load_scenario('one_obstacle'), tmp_path / 'x', n_demos=4, n_trials=3,
+                         params=CurationParams(**SMALL))
+    assert set(entry['policies']) == {'raw', 'paper', 'curated', 'mdn'}
+    for r in entry['policies'].values():
+        assert r['trials'] == 3 and r['successes'] + r['collisions'] + r['timeouts'] == 3
+    assert (tmp_path / 'x' / 'trials.png').is_file()
+    table = format_table({'scenarios': {'one_obstacle': entry}})
+    assert 'curated' in table and '60%' in table

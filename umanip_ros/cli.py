@@ -1,0 +1,178 @@
+"""The ``umanip`` command line: curate bags offline, generate demonstrations, run the demo.
+
+``umanip curate BAG_OR_DIR... --out DIR`` is the offline twin of the curator node's
+``~/resolve_conflicts`` service; ``umanip demo`` reproduces the paper's two experiments.  Errors
+in the input print one line naming the file or parameter and exit with status 1.
+"""
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from umanip_ros.core.config import CurationParams
+from umanip_ros.core.errors import UmanipError
+from umanip_ros.core.resolver import VARIANTS
+
+
+class ProgressPrinter:
+    """Training progress on stderr: one rewritten line on a terminal, a line per stage in logs."""
+
+    def __init__(self, stream=None, min_interval_s=2.0):
+        self.stream = stream or sys.stderr
+        self.tty = self.stream.isatty()
+        self.min_interval_s = min_interval_s
+        self._last = {}
+
+    def __call__(self, label, step, steps, loss, eta_s):
+        text = f'  {label}: {step}/{steps} steps, loss {loss:.4g}, ETA {eta_s:.0f} s'
+        if self.tty:
+            end = '\n' if step == steps else ''
+            self.stream.write('\r' + text.ljust(78) + end)
+        else:
+            now = time.monotonic()
+            if step != steps and now - self._last.get(label, -1e9) < self.min_interval_s:
+                return
+            self._last[label] = now
+            self.stream.write(text + '\n')
+        self.stream.flush()
+
+
+def log(line):
+    print(line, flush=True)
+
+
+def _params(args):
+    values = CurationParams().to_dict()
+    for name in ('tau', 'm', 'r', 'bandwidth', 'variant'):
+        if getattr(args, name, None) is not None:
+            values[name] = getattr(args, name)
+    if getattr(args, 'seed', None) is not None:
+        values['random_state'] = args.seed
+    if getattr(args, 'state', None):
+        values['state_names'] = args.state.split(',')
+    if getattr(args, 'action', None):
+        values['action_names'] = args.action.split(',')
+    return CurationParams.from_dict(values)
+
+
+def cmd_curate(args):
+    from umanip_ros.core.pipeline import curate
+    summary = curate(args.inputs, args.out, _params(args), progress=ProgressPrinter(), log=log)
+    c = summary['counts']
+    log(f'{c["conflict_clusters"]} conflict cluster(s), removed {c["removed"]} of '
+        f'{c["samples"]} samples in {summary["durations"]["total_s"]:.1f} s')
+    log(f'report: {Path(args.out) / "report.json"}')
+    return 0
+
+
+def cmd_generate(args):
+    from umanip_ros.core.experiment import write_demonstration_bags
+    from umanip_ros.core.scenario import load_scenario
+    from umanip_ros.core.teacher import generate_demonstrations
+    scenario = load_scenario(args.scenario)
+    out = Path(args.out)
+    if out.exists() and any(out.iterdir()):
+        raise UmanipError(f'output folder {out} exists and is not empty')
+    demos = generate_demonstrations(scenario, n=args.demos, seed=args.seed)
+    paths = write_demonstration_bags(demos, scenario, out, storage=args.storage)
+    for d, p in zip(demos, paths):
+        log(f'{p}: route {d.route}, {len(d)} samples')
+    return 0
+
+
+def cmd_scenarios(_args):
+    from umanip_ros.core.scenario import list_scenarios, load_scenario
+    for name in list_scenarios():
+        sc = load_scenario(name)
+        log(f'{name:18s} {sc.demonstrations:3d} demos, routes {", ".join(sc.route_names)}')
+    return 0
+
+
+def cmd_demo(args):
+    from umanip_ros.core.experiment import format_table, run_scenario
+    from umanip_ros.core.report import write_json
+    from umanip_ros.core.scenario import load_scenario
+    scenarios = [load_scenario(s) for s in (args.scenario or ['one_obstacle', 'two_obstacles'])]
+    out = Path(args.out).resolve()
+    if out.exists() and any(out.iterdir()):
+        if not args.force:
+            raise UmanipError(f'output folder {out} exists and is not empty; '
+                              'pass --force to replace it')
+        import shutil
+        shutil.rmtree(out)
+    out.mkdir(parents=True)
+    params = _params(args)
+    results = {'mode': 'offline point mass', 'parameters': params.to_dict(), 'scenarios': {}}
+    t0 = time.monotonic()
+    for sc in scenarios:
+        results['scenarios'][sc.name] = run_scenario(
+            sc, out / sc.name, n_demos=args.demos, n_trials=args.trials, params=params,
+            log=log, progress=ProgressPrinter())
+        write_json(out / 'results.json', results)
+    results['duration_s'] = round(time.monotonic() - t0, 1)
+    write_json(out / 'results.json', results)
+    log('')
+    log(format_table(results))
+    log('')
+    log(f'results: {out / "results.json"} (plots under {out}/<scenario>/), '
+        f'{results["duration_s"]:.0f} s')
+    return 0
+
+
+def build_parser():
+    parser = argparse.ArgumentParser(prog='umanip', description=__doc__.split('\n\n')[0])
+    sub = parser.add_subparsers(dest='command', required=True)
+
+    def curation_options(p):
+        p.add_argument('--tau', type=float, help='uncertainty threshold (default 0.4)')
+        p.add_argument('--m', type=float, help='DBSCAN radius in multiples of eps (default 6)')
+        p.add_argument('--r', type=float, help='radius of the kept action choice (default 0.1)')
+        p.add_argument('--bandwidth', type=float, help='KDE bandwidth (default 0.15)')
+        p.add_argument('--variant', choices=VARIANTS, help="'consistent' (default) or 'paper'")
+        p.add_argument('--seed', type=int, help='random state (default 0)')
+        p.add_argument('--state', help='state fields, comma separated (default x,y)')
+        p.add_argument('--action', help='action fields, comma separated (default vx,vy)')
+
+    p = sub.add_parser('curate', help='resolve the conflicts in recorded bags')
+    p.add_argument('inputs', nargs='+', metavar='BAG_OR_DIR')
+    p.add_argument('--out', required=True, help='new or empty output folder')
+    curation_options(p)
+    p.set_defaults(func=cmd_curate)
+
+    p = sub.add_parser('generate', help="record a scenario's scripted teacher into bags")
+    p.add_argument('scenario', help='scenario name or YAML file')
+    p.add_argument('--out', required=True)
+    p.add_argument('--demos', type=int)
+    p.add_argument('--seed', type=int)
+    p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
+    p.set_defaults(func=cmd_generate)
+
+    p = sub.add_parser('scenarios', help='list the shipped scenarios')
+    p.set_defaults(func=cmd_scenarios)
+
+    p = sub.add_parser('demo', help="reproduce the paper's experiments")
+    p.add_argument('--scenario', action='append', help='scenario name or file (repeatable)')
+    p.add_argument('--out', default='umanip_demo')
+    p.add_argument('--demos', type=int, help="demonstrations per scenario (scenario's default)")
+    p.add_argument('--trials', type=int, help="evaluation trials (scenario's default, 20)")
+    p.add_argument('--force', action='store_true', help='replace an existing output folder')
+    curation_options(p)
+    p.set_defaults(func=cmd_demo)
+    return parser
+
+
+def main(argv=None):
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except UmanipError as err:
+        print(f'umanip: error: {err}', file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print('umanip: interrupted', file=sys.stderr)
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())

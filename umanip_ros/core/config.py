@@ -1,0 +1,60 @@
+"""The curation parameters and their defaults: the one home of the defaults.
+
+``config/curator.yaml`` repeats them as ROS parameters for the curator node; a test checks that the
+two agree.  The paper's values are tau 0.4, m 6, r 0.1 and a KDE bandwidth of 0.15.
+"""
+
+import dataclasses
+from dataclasses import dataclass, field
+
+from umanip_ros.core.errors import ConfigError
+from umanip_ros.core.resolver import VARIANTS
+
+
+@dataclass
+class CurationParams:
+    """Everything ``umanip curate`` and the curator node let a user set."""
+
+    tau: float = 0.4
+    m: float = 6.0
+    r: float = 0.1
+    bandwidth: float = 0.15
+    min_samples: int = 3
+    variant: str = 'consistent'
+    max_passes: int = 4
+    random_state: int = 0
+    state_names: list = field(default_factory=lambda: ['x', 'y'])
+    action_names: list = field(default_factory=lambda: ['vx', 'vy'])
+    uncertainty_steps: int = 1500
+    policy_steps: int = 3000
+
+    def validate(self):
+        for name in ('tau', 'm', 'r', 'bandwidth'):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+                raise ConfigError(f'parameter {name!r} must be a positive number, got {value!r}')
+        for name in ('min_samples', 'max_passes', 'uncertainty_steps', 'policy_steps'):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ConfigError(f'parameter {name!r} must be an integer >= 1, got {value!r}')
+        if self.variant not in VARIANTS:
+            raise ConfigError(f"parameter 'variant' must be one of {list(VARIANTS)}, "
+                              f'got {self.variant!r}')
+        for name in ('state_names', 'action_names'):
+            value = getattr(self, name)
+            if not value or not all(isinstance(v, str) for v in value):
+                raise ConfigError(f'parameter {name!r} must be a non-empty list of field names, '
+                                  f'got {value!r}')
+        return self
+
+    def to_dict(self):
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, values):
+        """Build from a mapping, rejecting unknown keys by name."""
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ConfigError(f'unknown curation parameter(s) {unknown}; known: {sorted(known)}')
+        return cls(**values).validate()

@@ -1,0 +1,134 @@
+"""The paper's experiments, reproduced offline on a point mass.
+
+For each scenario: the scripted teacher records inconsistent demonstrations into bags (the same
+schema the teleop relay writes), the curation pipeline resolves the conflicts, and four policies
+are evaluated from the same start points:
+
+- ``raw``: behavioural cloning (MSE) on every demonstration, what the paper starts from;
+- ``paper``: BC on the data curated by the literal Algorithm 1 (``variant='paper'``);
+- ``curated``: BC on the data curated by the default ``variant='consistent'``;
+- ``mdn``: a mixture-density BC policy on the raw data, which needs no curation.
+"""
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from umanip_ros.core import bagio, report
+from umanip_ros.core.config import CurationParams
+from umanip_ros.core.pipeline import curate
+from umanip_ros.core.pointmass import evaluate
+from umanip_ros.core.policy import MDNPolicy, load_policy
+from umanip_ros.core.teacher import generate_demonstrations
+
+POLICIES = ('raw', 'paper', 'curated', 'mdn')
+
+#: Section IV of the paper: success over 20 real-robot trials.
+PAPER_RESULTS = {'one_obstacle': {'raw': 0.60, 'curated': 1.00},
+                 'two_obstacles': {'raw': 0.00, 'curated': 1.00}}
+
+#: Tool pointing down: 180 degrees about x, as (qx, qy, qz, qw).
+TOOL_DOWN = (1.0, 0.0, 0.0, 0.0)
+
+
+def write_demonstration_bags(demos, scenario, session_dir, storage='mcap'):
+    """Write each teacher demonstration as one bag of the bag schema (metres, m/s)."""
+    session_dir = Path(session_dir)
+    session_dir.mkdir(parents=True, exist_ok=True)
+    paths, t0 = [], 1_700_000_000 * 10 ** 9
+    for i, d in enumerate(demos):
+        n = len(d)
+        stamps = t0 + np.round(d.times_s * 1e9).astype(np.int64)
+        poses = np.zeros((n, 7))
+        poses[:, :2] = d.positions
+        poses[:, 2] = scenario.height
+        poses[:, 3:] = TOOL_DOWN
+        commands = np.zeros((n, 6))
+        commands[:, :2] = d.velocities
+        paths.append(bagio.write_demonstration(session_dir / f'demo_{i:03d}', stamps, poses,
+                                               commands, storage=storage))
+        t0 = int(stamps[-1]) + 10 ** 9
+    return paths
+
+
+def run_scenario(scenario, out_dir, n_demos=None, n_trials=None, seed=None, params=None,
+                 log=None, progress=None):
+    """Run one scenario end to end; returns its entry of ``results.json``."""
+    log = log or (lambda line: None)
+    params = params or CurationParams()
+    out = Path(out_dir)
+    t_start = time.monotonic()
+    demos = generate_demonstrations(scenario, n=n_demos, seed=seed)
+    for i, d in enumerate(demos):
+        log(f'[{scenario.name}] demonstration {i + 1}/{len(demos)}: route {d.route}, '
+            f'{len(d)} samples, {d.times_s[-1]:.1f} s')
+    session = out / 'demos'
+    write_demonstration_bags(demos, scenario, session)
+
+    summaries = {}
+    for variant, train_raw in (('consistent', True), ('paper', False)):
+        log(f'[{scenario.name}] curating with variant={variant!r}')
+        p = CurationParams(**{**params.to_dict(), 'variant': variant})
+        summaries[variant] = curate([session], out / f'curated_{variant}', p, progress=progress,
+                                    log=lambda line: log(f'[{scenario.name}]   {line}'),
+                                    train_raw=train_raw, scenario=scenario)
+    curated_dir = out / 'curated_consistent'
+    policies = {'raw': load_policy(curated_dir / 'policy_raw'),
+                'paper': load_policy(out / 'curated_paper' / 'policy'),
+                'curated': load_policy(curated_dir / 'policy')}
+    log(f'[{scenario.name}] training the mixture-density policy on the raw data')
+    dataset = bagio.read_dataset([session], tuple(params.state_names), tuple(params.action_names))
+    mdn = MDNPolicy(steps=params.policy_steps, random_state=params.random_state,
+                    progress=progress).fit(dataset.states, dataset.actions)
+    mdn.save(out / 'policy_mdn')
+    policies['mdn'] = mdn
+
+    evaluations = {}
+    for name in POLICIES:
+        result = evaluate(policies[name].predict, scenario, n_trials=n_trials)
+        evaluations[name] = result
+        for k, outcome in enumerate(result.outcomes):
+            stall = ' (stalled)' if result.stalled[k] else ''
+            log(f'[{scenario.name}] {name:8s} trial {k + 1:2d}/{result.trials}: {outcome}{stall}')
+    plot = report.plot_trials(out / 'trials.png', scenario, evaluations)
+
+    s = summaries['consistent']['counts']
+    entry = {
+        'clusters': s['conflict_clusters'],
+        'removed': s['removed'],
+        'samples': s['samples'],
+        'demonstrations': len(demos),
+        'routes': [d.route for d in demos],
+        'paper_variant': {'clusters': summaries['paper']['counts']['conflict_clusters'],
+                          'removed': summaries['paper']['counts']['removed']},
+        'policies': {name: {k: v for k, v in evaluations[name].to_dict().items()
+                            if k in ('trials', 'successes', 'collisions', 'timeouts', 'stalls',
+                                     'success_rate', 'outcomes')}
+                     for name in POLICIES},
+        'paper_results': PAPER_RESULTS.get(scenario.name),
+        'outputs': {'demos': str(session), 'trials_plot': str(plot),
+                    **{v: str(out / f'curated_{v}') for v in summaries}},
+        'duration_s': round(time.monotonic() - t_start, 1),
+    }
+    return entry
+
+
+def format_table(results):
+    """The results as a plain-text table, the paper's numbers beside ours."""
+    head = (f'{"scenario":15s} {"policy":8s} {"success":>8s} {"collis.":>8s} {"timeout":>8s} '
+            f'{"(stall)":>8s} {"paper":>6s}')
+    lines = [head, '-' * len(head)]
+    for name, entry in results['scenarios'].items():
+        paper = entry.get('paper_results') or {}
+        for policy in POLICIES:
+            r = entry['policies'][policy]
+            ref = paper.get(policy)
+            ref = f'{ref:6.0%}' if ref is not None else '     -'
+            lines.append(f'{name:15s} {policy:8s} {r["successes"]:>3d}/{r["trials"]:<4d} '
+                         f'{r["collisions"]:>8d} {r["timeouts"]:>8d} {r["stalls"]:>8d} {ref}')
+        pv = entry['paper_variant']
+        lines.append(f'{"":15s} clusters: {entry["clusters"]} (paper variant {pv["clusters"]}), '
+                     f'removed {entry["removed"]} of {entry["samples"]} samples '
+                     f'(paper variant {pv["removed"]})')
+    return '\n'.join(lines)

@@ -1,0 +1,122 @@
+"""The curation job: bags in, curated bags, report, plots and retrained policy out.
+
+``umanip curate`` and the curator node's ``~/resolve_conflicts`` service both call :func:`curate`.
+It reads its inputs and never writes next to them; everything goes under ``out_dir``::
+
+    out_dir/
+      bags/<bag name>/    curated bags: the same schema, the command topic holds the kept samples
+      policy/             BC policy trained on the curated data (config.json + weights.safetensors)
+      policy_raw/         the same policy trained on all data, for comparison
+      report.json         inputs, parameters, counts, clusters, removed samples per demonstration
+      *.png               uncertainty, clusters, action densities, vector fields
+"""
+
+import time
+from pathlib import Path
+
+from umanip_ros.core import bagio, report
+from umanip_ros.core.config import CurationParams
+from umanip_ros.core.errors import ConfigError
+from umanip_ros.core.policy import BCPolicy
+from umanip_ros.core.resolver import ConflictResolver
+
+
+def prepare_output(out_dir, inputs):
+    """Create ``out_dir``, refusing a non-empty one or one that overlaps an input."""
+    out = Path(out_dir).resolve()
+    for bag in inputs:
+        bag = Path(bag).resolve()
+        if out == bag or bag in out.parents or out in bag.parents:
+            raise ConfigError(f'output folder {out} overlaps the input {bag}; '
+                              'curation never writes into its input')
+    if out.exists() and any(out.iterdir()):
+        raise ConfigError(f'output folder {out} exists and is not empty')
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True, scenario=None):
+    """Run the whole pipeline and return a summary dict (also saved in ``report.json``).
+
+    Parameters
+    ----------
+    paths : list of path-like
+        Bags, or folders of bags (a recorded session).
+    out_dir : path-like
+        New or empty folder for the outputs.
+    params : CurationParams, optional
+    progress : callable, optional
+        Training progress, ``progress(label, step, steps, loss, eta_s)``.
+    log : callable, optional
+        ``log(str)`` for one line per stage.
+    train_raw : bool
+        Also train the comparison policy on all data.
+    scenario : Scenario, optional
+        Drawn under the plots when the data come from a known scenario.
+    """
+    params = (params or CurationParams()).validate()
+    log = log or (lambda line: None)
+    durations = {}
+    t_all = time.monotonic()
+
+    t = time.monotonic()
+    paths = [paths] if isinstance(paths, (str, Path)) else list(paths)
+    bags = bagio.find_bags(paths)
+    dataset = bagio.read_dataset(bags, state_names=tuple(params.state_names),
+                                 action_names=tuple(params.action_names))
+    durations['read_s'] = time.monotonic() - t
+    log(f'read {len(dataset)} samples in {dataset.n_episodes} demonstrations from '
+        f'{len(bags)} bag(s)')
+    out = prepare_output(out_dir, [*paths, *bags])
+
+    t = time.monotonic()
+    resolver = ConflictResolver(
+        tau=params.tau, m=params.m, r=params.r, bandwidth=params.bandwidth,
+        min_samples=params.min_samples, variant=params.variant, max_passes=params.max_passes,
+        mean_steps=params.uncertainty_steps, variance_steps=params.uncertainty_steps,
+        random_state=params.random_state, progress=progress,
+    ).fit(dataset.states, dataset.actions, dataset.episodes)
+    durations['resolve_s'] = time.monotonic() - t
+    keep = resolver.keep_
+    log(f'{len(resolver.conflict_clusters_)} conflict cluster(s); removed {int((~keep).sum())} '
+        f'of {len(keep)} samples')
+
+    t = time.monotonic()
+    curated_bags = bagio.write_curated(dataset, keep, out / 'bags')
+    durations['write_bags_s'] = time.monotonic() - t
+
+    t = time.monotonic()
+    policies = {'curated': BCPolicy(steps=params.policy_steps, random_state=params.random_state,
+                                    progress=_label(progress, 'policy (curated)')).fit(
+        dataset.states[keep], dataset.actions[keep],
+        state_names=dataset.state_names, action_names=dataset.action_names)}
+    policies['curated'].save(out / 'policy')
+    durations['train_policy_s'] = time.monotonic() - t
+    if train_raw:
+        t = time.monotonic()
+        policies['raw'] = BCPolicy(steps=params.policy_steps, random_state=params.random_state,
+                                   progress=_label(progress, 'policy (raw)')).fit(
+            dataset.states, dataset.actions,
+            state_names=dataset.state_names, action_names=dataset.action_names)
+        policies['raw'].save(out / 'policy_raw')
+        durations['train_raw_policy_s'] = time.monotonic() - t
+    log('trained the policy on the curated data' + (' and on the raw data' if train_raw else ''))
+
+    t = time.monotonic()
+    outputs = {'bags': [str(p) for p in curated_bags], 'policy': str(out / 'policy')}
+    if train_raw:
+        outputs['policy_raw'] = str(out / 'policy_raw')
+    outputs['plots'] = [str(p) for p in report.plot_all(out, dataset, resolver, policies,
+                                                        scenario=scenario)]
+    durations['plots_s'] = time.monotonic() - t
+    durations['total_s'] = time.monotonic() - t_all
+    summary = report.build_report([str(b) for b in bags], params, dataset, resolver,
+                                  outputs, durations)
+    outputs['report'] = str(report.write_json(out / 'report.json', summary))
+    return summary
+
+
+def _label(progress, label):
+    if progress is None:
+        return None
+    return lambda _label, step, steps, loss, eta: progress(label, step, steps, loss, eta)

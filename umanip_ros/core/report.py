@@ -1,0 +1,241 @@
+"""The curation report: ``report.json`` and the plots a person looks at to tune the method.
+
+The plots follow the paper's Figures 5 to 7: the estimated uncertainty over the state space, the
+detected conflict clusters, the KDE density of each cluster's actions with the chosen action, and
+the policy's vector field before and after curation.  They show the first two state and action
+dimensions.
+"""
+
+import json
+from pathlib import Path
+
+import numpy as np
+from sklearn.neighbors import KernelDensity
+
+REPORT_VERSION = 1
+
+
+def build_report(inputs, params, dataset, resolver, outputs, durations):
+    """Everything worth keeping about one curation, as plain JSON types."""
+    keep = resolver.keep_
+    per_demo = []
+    for e in range(dataset.n_episodes):
+        rows = dataset.episodes == e
+        removed_rows = np.flatnonzero(rows & ~keep)
+        per_demo.append({
+            'demonstration': e,
+            'source': dataset.sources[e] if e < len(dataset.sources) else '',
+            'samples': int(rows.sum()),
+            'removed': int(len(removed_rows)),
+            'removed_stamps_ns': [int(dataset.stamps_ns[removed_rows[0]]),
+                                  int(dataset.stamps_ns[removed_rows[-1]])]
+            if len(removed_rows) else [],
+        })
+    return {
+        'version': REPORT_VERSION,
+        'inputs': list(inputs),
+        'parameters': params.to_dict(),
+        'state_names': list(dataset.state_names),
+        'action_names': list(dataset.action_names),
+        'counts': {
+            'samples': int(len(dataset)),
+            'demonstrations': int(dataset.n_episodes),
+            'uncertain': int(resolver.uncertain_.sum()),
+            'clusters': int(len(resolver.clusters_)),
+            'conflict_clusters': int(len(resolver.conflict_clusters_)),
+            'removed': int((~keep).sum()),
+            'kept': int(keep.sum()),
+        },
+        'eps': float(resolver.eps_),
+        'passes': resolver.passes_,
+        'clusters': [c.to_dict() for c in resolver.clusters_],
+        'removed_per_demonstration': per_demo,
+        'outputs': outputs,
+        'durations': {k: round(float(v), 3) for k, v in durations.items()},
+    }
+
+
+def write_json(path, data):
+    path = Path(path)
+    tmp = path.with_suffix(path.suffix + '.tmp')
+    tmp.write_text(json.dumps(data, indent=2) + '\n')
+    tmp.replace(path)
+    return path
+
+
+# ----------------------------------------------------------------------------- plots
+
+def _pyplot():
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def draw_scenario(ax, scenario):
+    """Obstacles (with their clearance), start region and goal of a scenario, in metres."""
+    if scenario is None:
+        return
+    from matplotlib.patches import Circle, Rectangle
+    k = scenario.plane.scale
+    for ob in scenario.obstacles:
+        c = scenario.to_plane(ob.center)
+        if ob.type == 'box':
+            h = ob.half_extent * k
+            ax.add_patch(Rectangle(c - h, *(2 * h), color='0.35', zorder=0))
+        else:
+            ax.add_patch(Circle(c, ob.radius * k, color='0.35', zorder=0))
+    ax.add_patch(Circle(scenario.goal_center_m, scenario.goal_radius_m, color='gold',
+                        alpha=0.8, zorder=0))
+    c, h = scenario.start_center_m, scenario.start.half_extent * k
+    ax.add_patch(Rectangle(c - h, *(2 * h), fill=False, ls='--', color='tab:green', zorder=0))
+    xmin, xmax, ymin, ymax = scenario.bounds_m()
+    ax.set_xlim(xmin, xmax)
+    ax.set_ylim(ymin, ymax)
+
+
+def _axes(ax, dataset, title):
+    ax.set_title(title)
+    ax.set_xlabel(f'{dataset.state_names[0]}')
+    if len(dataset.state_names) > 1:
+        ax.set_ylabel(f'{dataset.state_names[1]}')
+    ax.set_aspect('equal', adjustable='datalim')
+
+
+def _xy(states):
+    return states[:, 0], states[:, 1] if states.shape[1] > 1 else np.zeros(len(states))
+
+
+def plot_uncertainty(path, dataset, resolver, scenario=None):
+    """Figure 5a: the uncertainty of each sample."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6, 5))
+    draw_scenario(ax, scenario)
+    sc = ax.scatter(*_xy(dataset.states), c=resolver.uncertainty_, s=3, cmap='viridis')
+    fig.colorbar(sc, ax=ax, label=f'uncertainty (tau = {resolver.tau})')
+    _axes(ax, dataset, 'Estimated aleatoric uncertainty')
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_clusters(path, dataset, resolver, scenario=None):
+    """Figure 5b: all samples, the conflict clusters coloured, the removed samples crossed."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6, 5))
+    draw_scenario(ax, scenario)
+    ax.scatter(*_xy(dataset.states), s=2, color='tab:red', label='all samples')
+    cmap = plt.get_cmap('tab10')
+    for i, c in enumerate(resolver.conflict_clusters_):
+        ax.scatter(*_xy(dataset.states[c.members]), s=6, color=cmap((i + 4) % 10),
+                   label=f'cluster {c.label} ({len(c.members)}, pass {c.pass_index})')
+    removed = ~resolver.keep_
+    if removed.any():
+        ax.scatter(*_xy(dataset.states[removed]), s=4, marker='x', color='k', alpha=0.3,
+                   label=f'removed ({int(removed.sum())})')
+    _axes(ax, dataset, 'Conflict clusters (DBSCAN)')
+    ax.legend(fontsize=7, loc='best')
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_cluster_density(path, dataset, resolver, cluster):
+    """Figure 6: the KDE over a cluster's actions, with the chosen action a_s and radius r."""
+    plt = _pyplot()
+    an = resolver.action_normalizer_
+    za = an.transform(dataset.actions[cluster.members])
+    fig, ax = plt.subplots(figsize=(5.5, 5))
+    kde = KernelDensity(bandwidth=resolver.bandwidth).fit(za)
+    chosen = an.transform(cluster.chosen_action[None])[0]
+    if za.shape[1] >= 2:
+        lo, hi = za[:, :2].min(axis=0) - 0.5, za[:, :2].max(axis=0) + 0.5
+        gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], 120), np.linspace(lo[1], hi[1], 120))
+        grid = np.zeros((gx.size, za.shape[1]))
+        grid[:, 0], grid[:, 1] = gx.ravel(), gy.ravel()
+        grid[:, 2:] = chosen[2:]
+        dens = np.exp(kde.score_samples(grid)).reshape(gx.shape)
+        im = ax.imshow(dens, origin='lower', extent=(lo[0], hi[0], lo[1], hi[1]),
+                       cmap='magma', aspect='auto')
+        fig.colorbar(im, ax=ax, label='density')
+        ax.scatter(za[:, 0], za[:, 1], s=3, color='c', alpha=0.5, label='cluster actions')
+        ax.add_patch(plt.Circle(chosen[:2], resolver.r, fill=False, color='lime', lw=1.5))
+        ax.plot(*chosen[:2], marker='*', ms=14, color='lime', ls='',
+                label='chosen action a_s (r circle)')
+        ax.set_ylabel(f'{dataset.action_names[1]} (normalised)')
+    else:
+        xs = np.linspace(za[:, 0].min() - 0.5, za[:, 0].max() + 0.5, 400)[:, None]
+        ax.plot(xs[:, 0], np.exp(kde.score_samples(xs)))
+        ax.axvline(chosen[0], color='g', label='chosen action a_s')
+        ax.set_ylabel('density')
+    ax.set_xlabel(f'{dataset.action_names[0]} (normalised)')
+    ax.set_title(f'Action density of cluster {cluster.label}: {cluster.n_choices} choices')
+    ax.legend(fontsize=7, loc='upper right')
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_vector_fields(path, dataset, policies, keep, scenario=None, names=('raw', 'curated')):
+    """Figure 7: the policies' velocity fields over the demonstrated area, side by side."""
+    plt = _pyplot()
+    names = [n for n in names if n in policies]
+    fig, axes = plt.subplots(1, len(names), figsize=(6 * len(names), 5), squeeze=False)
+    s = dataset.states
+    lo, hi = s[:, :2].min(axis=0), s[:, :2].max(axis=0)
+    pad = 0.1 * (hi - lo)
+    gx, gy = np.meshgrid(np.linspace(lo[0] - pad[0], hi[0] + pad[0], 25),
+                         np.linspace(lo[1] - pad[1], hi[1] + pad[1], 25))
+    grid = np.tile(s.mean(axis=0), (gx.size, 1))
+    grid[:, 0], grid[:, 1] = gx.ravel(), gy.ravel()
+    for ax, name in zip(axes[0], names):
+        draw_scenario(ax, scenario)
+        data = s if name == 'raw' else s[keep]
+        ax.scatter(data[:, 0], data[:, 1], s=1, color='tab:red', alpha=0.4)
+        v = policies[name].predict(grid)
+        ax.quiver(gx, gy, v[:, 0].reshape(gx.shape), v[:, 1].reshape(gx.shape),
+                  np.hypot(v[:, 0], v[:, 1]).reshape(gx.shape), cmap='viridis')
+        _axes(ax, dataset, f'BC policy on the {name} demonstrations')
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_all(out_dir, dataset, resolver, policies, scenario=None):
+    """Write every plot of a curation into ``out_dir``; returns their paths."""
+    out = Path(out_dir)
+    paths = [plot_uncertainty(out / 'uncertainty.png', dataset, resolver, scenario),
+             plot_clusters(out / 'clusters.png', dataset, resolver, scenario)]
+    for c in resolver.conflict_clusters_:
+        paths.append(plot_cluster_density(out / f'density_cluster_{c.label}.png', dataset,
+                                          resolver, c))
+    paths.append(plot_vector_fields(out / 'vector_field.png', dataset, policies,
+                                    resolver.keep_, scenario))
+    return paths
+
+
+def plot_trials(path, scenario, evaluations):
+    """The evaluation trials' paths over the scenario, one panel per policy."""
+    plt = _pyplot()
+    names = list(evaluations)
+    fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 4.4), squeeze=False)
+    colors = {'success': 'tab:green', 'collision': 'tab:red', 'timeout': 'tab:blue'}
+    for ax, name in zip(axes[0], names):
+        result = evaluations[name]
+        draw_scenario(ax, scenario)
+        for p, outcome in zip(result.paths, result.outcomes):
+            ax.plot(p[:, 0], p[:, 1], color=colors[outcome], lw=1)
+        ax.set_title(f'{name}: {result.successes}/{result.trials} reached the goal')
+        ax.set_aspect('equal')
+        ax.set_xlabel('x [m]')
+    axes[0][0].set_ylabel('y [m]')
+    handles = [plt.Line2D([], [], color=c, label=o) for o, c in colors.items()]
+    fig.legend(handles=handles, loc='lower center', ncol=3)
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
