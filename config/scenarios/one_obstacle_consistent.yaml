@@ -5,7 +5,7 @@ description: >-
   The one_obstacle layout, but the teacher always passes the box on the left.  The
   demonstrations agree everywhere, so no conflict should be detected and the policy learned from
   the original data should already succeed.
-plane: {origin: [0.55, 0.0, 0.30], scale: 0.2}
+plane: {origin: [0.48, 0.0, 0.55], scale: 0.2}
 start: {center: [0.9, 0.0], half_extent: [0.04, 0.12]}
 goal: {center: [-0.8, 0.0], radius: 0.08}
 obstacles:

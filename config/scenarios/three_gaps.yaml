@@ -4,7 +4,7 @@ description: >-
   Travel from around (0.0, -0.9) to around (0.0, 0.9) through a wall across the plane that has
   three equally good gaps, at u = -0.7, 0.0 and 0.7.  The conflict near the start is in the x
   action and trimodal (left, straight, right).
-plane: {origin: [0.55, 0.0, 0.30], scale: 0.2}
+plane: {origin: [0.48, 0.0, 0.55], scale: 0.2}
 start: {center: [0.0, -0.9], half_extent: [0.12, 0.04]}
 goal: {center: [0.0, 0.9], radius: 0.08}
 obstacles:

@@ -6,27 +6,27 @@ description: >-
   Every route passes the first box on either side, meets the others between the boxes around
   (0.0, 0.0), and passes the second box on either side, so the demonstrations conflict in the x
   action twice: at the start and around (0.0, 0.0).
-plane: {origin: [0.55, 0.0, 0.30], scale: 0.2}
-start: {center: [0.0, -0.9], half_extent: [0.12, 0.04]}
-goal: {center: [0.0, 0.9], radius: 0.08}
+plane: {origin: [0.48, 0.0, 0.55], scale: 0.2}
+start: {center: [0.0, -0.9], half_extent: [0.15, 0.04]}
+goal: {center: [0.0, 0.9], radius: 0.1}
 obstacles:
-  - {type: box, center: [0.0, -0.42], half_extent: [0.15, 0.1]}
-  - {type: box, center: [0.0, 0.42], half_extent: [0.15, 0.1]}
+  - {type: box, center: [0.0, -0.4], half_extent: [0.3, 0.12]}
+  - {type: box, center: [0.0, 0.4], half_extent: [0.3, 0.12]}
 routes:
   - {name: left_left, weight: 0.25,
-     waypoints: [[-0.5, -0.72], [-0.5, -0.1], [0.0, 0.0], [-0.5, 0.1], [-0.5, 0.72]]}
+     waypoints: [[-0.55, -0.55], [-0.55, -0.2], [0.0, 0.0], [-0.55, 0.2], [-0.55, 0.55]]}
   - {name: left_right, weight: 0.25,
-     waypoints: [[-0.5, -0.72], [-0.5, -0.1], [0.0, 0.0], [0.5, 0.1], [0.5, 0.72]]}
+     waypoints: [[-0.55, -0.55], [-0.55, -0.2], [0.0, 0.0], [0.55, 0.2], [0.55, 0.55]]}
   - {name: right_left, weight: 0.25,
-     waypoints: [[0.5, -0.72], [0.5, -0.1], [0.0, 0.0], [-0.5, 0.1], [-0.5, 0.72]]}
+     waypoints: [[0.55, -0.55], [0.55, -0.2], [0.0, 0.0], [-0.55, 0.2], [-0.55, 0.55]]}
   - {name: right_right, weight: 0.25,
-     waypoints: [[0.5, -0.72], [0.5, -0.1], [0.0, 0.0], [0.5, 0.1], [0.5, 0.72]]}
+     waypoints: [[0.55, -0.55], [0.55, -0.2], [0.0, 0.0], [0.55, 0.2], [0.55, 0.55]]}
 teacher:
   speed: 0.05
   noise: 0.15
   noise_correlation_s: 0.5
   rate_hz: 100.0
-  waypoint_tolerance: 0.02
+  waypoint_tolerance: 0.01
   route_choice: quota
   seed: 0
 demonstrations: 8
@@ -34,6 +34,6 @@ evaluation:
   trials: 20
   timeout_s: 40.0
   max_speed: 0.1
-  clearance: 0.03
+  clearance: 0.015
   stall_window_s: 5.0
   seed: 1

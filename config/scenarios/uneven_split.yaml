@@ -5,7 +5,7 @@ description: >-
   Travel from around (-0.9, 0.0) to around (0.9, 0.0) past a disc that sits slightly above the
   straight line.  The teacher takes the short way below it in 70 % of the demonstrations and the
   long way above it in 30 %, so the conflict near the start has an uneven action density.
-plane: {origin: [0.55, 0.0, 0.30], scale: 0.2}
+plane: {origin: [0.48, 0.0, 0.55], scale: 0.2}
 start: {center: [-0.9, 0.0], half_extent: [0.04, 0.12]}
 goal: {center: [0.9, 0.0], radius: 0.08}
 obstacles:

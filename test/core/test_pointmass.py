@@ -112,7 +112,7 @@ def test_starts_are_deterministic_and_not_the_teachers():
 
 def test_given_starts_and_outcomes_per_trial():
     sc = scenario('one_obstacle', timeout_s=20.0)
-    inside = sc.to_plane([0.05, 0.0])           # in the box: collides at once
+    inside = sc.to_plane(sc.obstacles[0].center)  # in the box: collides at once
     starts = np.stack([sc.start_center_m, inside, sc.goal_center_m])
     res = evaluate(teacher_policy(sc, 3, route='left'), sc, starts=starts)
     assert res.outcomes == ['success', 'collision', 'success']

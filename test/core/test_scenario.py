@@ -77,7 +77,7 @@ def test_paper_scenarios_spell_out_the_defaults(name):
     assert set(raw['teacher']) == {f.name for f in fields(TeacherConfig)}
     assert set(raw['evaluation']) == {f.name for f in fields(EvaluationConfig)}
     assert sc.plane.scale == 0.2
-    np.testing.assert_allclose(sc.plane.origin, [0.55, 0.0, 0.30])
+    np.testing.assert_allclose(sc.plane.origin, [0.48, 0.0, 0.55])
 
 
 def test_round_trip_through_dict():
@@ -116,9 +116,9 @@ def _mutations():
          "obstacles[0].type: expected one of ['box', 'circle']"),
         ('negative half extent', put(['obstacles', 0, 'half_extent'], [0.1, -0.2]),
          'obstacles[0].half_extent[1]: expected a number >= 0'),
-        ('waypoint in obstacle', put(['routes', 0, 'waypoints'], [[0.05, 0.0]]),
-         "routes[0] ('left').waypoints[0]: [0.05, 0.0] lies inside obstacles[0]"),
-        ('leg through obstacle', put(['routes', 1, 'waypoints'], [[0.5, -0.05]]),
+        ('waypoint in obstacle', put(['routes', 0, 'waypoints'], [[0.28, 0.0]]),
+         "routes[0] ('left').waypoints[0]: [0.28, 0.0] lies inside obstacles[0]"),
+        ('leg through obstacle', put(['routes', 1, 'waypoints'], [[0.5, -0.5], [0.0, -0.05]]),
          "routes[1] ('right').waypoints: the leg from waypoint 0"),
         ('typo in teacher', put(['teacher', 'speeed'], 0.05), 'teacher.speeed: unknown key'),
         ('typo at top', put(['demonstration'], 3), 'demonstration: unknown key'),
@@ -167,14 +167,14 @@ def test_unreadable_files(tmp_path):
 
 def test_plane_mapping_and_round_trip():
     sc = load_scenario('one_obstacle')
-    np.testing.assert_allclose(sc.to_plane([0.0, 0.0]), [0.55, 0.0])
+    np.testing.assert_allclose(sc.to_plane([0.0, 0.0]), [0.48, 0.0])
     np.testing.assert_allclose(sc.to_plane([[1.0, -1.0], [-0.5, 0.25]]),
-                               [[0.75, -0.2], [0.45, 0.05]])
-    np.testing.assert_allclose(sc.to_plane3([1.0, 1.0]), [0.75, 0.2, 0.30])
+                               [[0.68, -0.2], [0.38, 0.05]])
+    np.testing.assert_allclose(sc.to_plane3([1.0, 1.0]), [0.68, 0.2, 0.55])
     uv = np.random.default_rng(0).uniform(-1, 1, (100, 2))
     np.testing.assert_allclose(sc.from_plane(sc.to_plane(uv)), uv, atol=1e-12)
-    np.testing.assert_allclose(sc.goal_center_m, [0.55 - 0.16, 0.0])
-    assert sc.goal_radius_m == pytest.approx(0.016)
+    np.testing.assert_allclose(sc.goal_center_m, [0.48 - 0.16, 0.0])
+    assert sc.goal_radius_m == pytest.approx(0.02)
 
 
 def test_box_and_circle_signed_distance():
@@ -189,14 +189,14 @@ def test_box_and_circle_signed_distance():
 
 
 def test_collides_on_known_points():
-    sc = load_scenario('one_obstacle')   # box centre (0.05, 0), half extent (0.15, 0.2) units
-    centre = sc.to_plane([0.05, 0.0])
-    right_edge = sc.to_plane([0.2, 0.0])
-    gap = np.array([0.02, 0.0])
+    sc = load_scenario('one_obstacle')   # box centre (0.28, 0), half extent (0.12, 0.25) units
+    centre = sc.to_plane([0.28, 0.0])
+    right_edge = sc.to_plane([0.4, 0.0])
+    gap = np.array([0.01, 0.0])
     pts = np.stack([centre, right_edge + gap, right_edge + 2 * gap, sc.start_center_m])
-    assert sc.collides(pts).tolist() == [True, True, False, False]      # clearance 0.03 m
+    assert sc.collides(pts).tolist() == [True, True, False, False]      # clearance 0.015 m
     assert sc.collides(pts, clearance=0.0).tolist() == [True, False, False, False]
-    np.testing.assert_allclose(sc.signed_distance(pts[1:3]), [0.02, 0.04], atol=1e-12)
+    np.testing.assert_allclose(sc.signed_distance(pts[1:3]), [0.01, 0.02], atol=1e-12)
     assert sc.collides(centre) and sc.collides(centre).shape == ()
 
 
@@ -209,7 +209,7 @@ def test_in_goal_in_start_and_start_sampling():
     assert starts.shape == (200, 2) and sc.in_start(starts).all()
     np.testing.assert_array_equal(starts, sc.sample_starts(200, 3))
     assert not np.allclose(starts, sc.sample_starts(200, 4))
-    # The region is a box of +-0.04 x +-0.12 units: samples fill it.
+    # The region is a box of +-0.04 x +-0.15 units: samples fill it.
     span = (starts.max(axis=0) - starts.min(axis=0)) / sc.plane.scale
     assert span[0] > 0.07 and span[1] > 0.2
 
@@ -234,7 +234,7 @@ def test_dict_scenario_with_a_circle_and_defaults():
     }, default_name='tiny')
     assert sc.name == 'tiny' and sc.teacher == TeacherConfig() and sc.demonstrations == 10
     assert sc.route('up').weight == 1.0
-    # Radius 0.2 units + clearance 0.03 m (0.15 units).
-    assert sc.collides(sc.to_plane([0.0, 0.34])) and not sc.collides(sc.to_plane([0.0, 0.36]))
+    # Radius 0.2 units + clearance 0.015 m (0.075 units).
+    assert sc.collides(sc.to_plane([0.0, 0.27])) and not sc.collides(sc.to_plane([0.0, 0.28]))
     with pytest.raises(ConfigError, match="no route 'down'"):
         sc.route('down')

@@ -135,9 +135,11 @@ def evaluate(policy_fn, scenario, n_trials=None, seed=None, starts=None, dt=None
     active = np.ones(n, dtype=bool)
     _settle(scenario, pos, active, outcome, end_step, 0)
 
+    last = 0
     for k in range(1, steps + 1):
         if not active.any():
             break
+        last = k
         v = np.asarray(policy_fn(pos.copy()), dtype=np.float64)
         if v.shape != (n, 2):
             raise DataError(f'evaluate: policy_fn returned shape {v.shape} for {n} positions; '
@@ -154,9 +156,13 @@ def evaluate(policy_fn, scenario, n_trials=None, seed=None, starts=None, dt=None
 
     timed_out = outcome == 'timeout'
     # Net progress over the last window, so that dithering on the spot is a stall too.
-    back = history[(steps - window) % keep]
-    net_speed = np.linalg.norm(pos - back, axis=1) / (window * dt)
-    stalled = timed_out & (net_speed < STALL_SPEED_FRACTION * ev.max_speed)
+    # (Only timeouts can stall, and they ran to the last step; if every trial ended early the
+    # rows of history past the last step were never written.)
+    stalled = np.zeros(n, dtype=bool)
+    if timed_out.any():
+        back = history[(last - window) % keep]
+        net_speed = np.linalg.norm(pos - back, axis=1) / (window * dt)
+        stalled = timed_out & (net_speed < STALL_SPEED_FRACTION * ev.max_speed)
 
     paths = None
     if record_paths:

@@ -143,7 +143,7 @@ class TeacherConfig:
     noise: float = 0.15
     noise_correlation_s: float = 0.5
     rate_hz: float = 100.0
-    waypoint_tolerance: float = 0.02
+    waypoint_tolerance: float = 0.01
     route_choice: str = 'quota'
     seed: int = 0
 
@@ -155,7 +155,7 @@ class EvaluationConfig:
     trials: int = 20
     timeout_s: float = 40.0
     max_speed: float = 0.1
-    clearance: float = 0.03
+    clearance: float = 0.015
     stall_window_s: float = 5.0
     seed: int = 1
 
