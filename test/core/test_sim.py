@@ -1,0 +1,292 @@
+"""The pybullet simulator: twist tracking, the plane, limits, timeout, contacts, reset, speed."""
+
+import time
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from umanip_ros.core import iiwa7
+from umanip_ros.core.errors import ConfigError, DataError
+from umanip_ros.core.scenario import load_scenario
+from umanip_ros.core.sim import (STYLUS_LENGTH, STYLUS_RADIUS, TABLE_GAP, BoxObstacle,
+                                 CylinderObstacle, IiwaSim, obstacles_from_scenario)
+
+PLANE = 0.30
+
+
+@pytest.fixture
+def make_sim():
+    sims = []
+
+    def make(**kwargs):
+        kwargs.setdefault('plane_height', PLANE)
+        sim = IiwaSim(**kwargs)
+        sims.append(sim)
+        return sim
+
+    yield make
+    for sim in sims:
+        sim.close()
+
+
+def tilt_deg(sim):
+    """Angle between the tool's orientation and tool-down, in degrees."""
+    rotation = Rotation.from_quat(sim.ee_pose()[1]).as_matrix()
+    return np.degrees(np.linalg.norm(iiwa7.orientation_error(rotation, iiwa7.TOOL_DOWN)))
+
+
+def drive(sim, twist, duration):
+    """Stream ``twist`` at the control rate for ``duration`` s; the flange positions after each
+    cycle, (n, 3)."""
+    positions = []
+    for _ in range(int(round(duration / sim.control_period))):
+        sim.set_twist(twist)
+        sim.step()
+        positions.append(sim.ee_pose()[0])
+    return np.array(positions)
+
+
+def test_stylus_constants_match_the_urdf():
+    stylus = ET.parse(iiwa7.urdf_path()).getroot().find("link[@name='tool_stylus']")
+    cylinder = stylus.find('collision/geometry/cylinder')
+    assert float(cylinder.get('radius')) == STYLUS_RADIUS
+    assert float(cylinder.get('length')) == STYLUS_LENGTH
+    # Along the flange's normal, from the flange outwards.
+    assert stylus.find('collision/origin').get('xyz').split() == ['0', '0', str(STYLUS_LENGTH / 2)]
+
+
+def test_starts_at_rest_tool_down_at_the_start_point(make_sim):
+    sim = make_sim(start_xy=(0.50, 0.10))
+    position, _ = sim.ee_pose()
+    np.testing.assert_allclose(position, [0.50, 0.10, PLANE], atol=2e-3)
+    assert tilt_deg(sim) < 0.1
+    np.testing.assert_allclose(sim.joint_velocities(), 0.0, atol=1e-9)
+    assert sim.time == 0.0
+    assert sim.contacts() == [] and not sim.in_contact()
+    # The flange pose agrees with the numpy model of the same joint positions.
+    np.testing.assert_allclose(iiwa7.forward_kinematics(sim.joint_positions())[0], position,
+                               atol=1e-6)
+
+
+def test_tracks_the_commanded_xy_velocity_and_holds_the_plane(make_sim):
+    sim = make_sim(start_xy=(0.50, -0.05))
+    command = np.array([0.06, 0.04, 0.0, 0.0, 0.0, 0.0])
+    positions = drive(sim, command, 1.5)
+    dt = sim.control_period
+    velocity = np.diff(positions[:, :2], axis=0) / dt
+    settled = velocity[int(0.3 / dt):]
+    error = np.linalg.norm(settled - command[:2], axis=1) / np.linalg.norm(command[:2])
+    assert error.max() < 0.10
+    assert np.abs(positions[:, 2] - PLANE).max() < 3e-3
+    assert tilt_deg(sim) < 2.0
+    lin, ang = sim.ee_velocity()
+    np.testing.assert_allclose(lin, [0.06, 0.04, 0.0], atol=0.006)
+    assert np.linalg.norm(ang) < 0.05
+
+
+def test_the_plane_overrides_commanded_vz_and_rotation(make_sim):
+    sim = make_sim()
+    positions = drive(sim, [0.0, 0.05, 0.08, 0.0, 0.0, 0.1], 1.0)
+    assert np.abs(positions[:, 2] - PLANE).max() < 3e-3
+    assert tilt_deg(sim) < 2.0
+    assert positions[-1, 1] - positions[0, 1] == pytest.approx(0.05 * 0.99, rel=0.1)
+
+
+def test_without_the_plane_the_full_twist_is_tracked(make_sim):
+    sim = make_sim(hold_plane=False)
+    z0 = sim.ee_pose()[0][2]
+    positions = drive(sim, [0.0, 0.0, 0.05, 0.0, 0.0, 0.0], 1.0)
+    assert positions[-1, 2] - z0 == pytest.approx(0.05, rel=0.1)
+    start = Rotation.from_quat(sim.ee_pose()[1])
+    drive(sim, [0.0, 0.0, 0.0, 0.0, 0.0, 0.1], 1.0)
+    turned = Rotation.from_quat(sim.ee_pose()[1]) * start.inv()
+    np.testing.assert_allclose(turned.as_rotvec(), [0.0, 0.0, 0.1], atol=0.015)
+
+
+def test_stops_after_the_command_timeout(make_sim):
+    sim = make_sim()
+    drive(sim, [0.08, 0.0, 0.0, 0.0, 0.0, 0.0], 0.5)
+    last = sim.time
+    speeds = []
+    while sim.time < last + 0.4:
+        sim.step()
+        speeds.append((sim.time - last, np.linalg.norm(sim.ee_velocity()[0])))
+    speeds = np.array(speeds)
+    # The last command holds for command_timeout (0.2 s) ...
+    holding = speeds[speeds[:, 0] < 0.19, 1]
+    np.testing.assert_allclose(holding, 0.08, rtol=0.05)
+    # ... and the arm is still within 0.3 s of it.
+    assert speeds[speeds[:, 0] >= 0.3, 1].max() < 1e-3
+    assert np.abs(sim.joint_velocities()).max() < 0.01
+    assert np.array_equal(sim.commanded_twist(), np.zeros(6))
+
+
+def test_a_stale_stamp_is_ignored(make_sim):
+    sim = make_sim()
+    sim.step(50)
+    sim.set_twist([0.05, 0.0, 0.0, 0.0, 0.0, 0.0], t=sim.time - 0.5)
+    assert np.array_equal(sim.commanded_twist(), np.zeros(6))
+    before = sim.ee_pose()[0]
+    sim.step(20)
+    assert np.linalg.norm(sim.ee_pose()[0] - before) < 1e-4
+
+
+def test_commands_are_clamped_to_the_speed_limits(make_sim):
+    sim = make_sim(max_linear=0.05)
+    sim.set_twist([0.3, 0.3, 0.0, 0.0, 0.0, 0.4])
+    clamped = sim.commanded_twist()
+    np.testing.assert_allclose(clamped[:2], [0.05 / np.sqrt(2)] * 2)
+    assert np.linalg.norm(clamped[3:]) == pytest.approx(0.1)
+    positions = drive(sim, [0.3, 0.3, 0.0, 0.0, 0.0, 0.0], 1.0)
+    velocity = np.diff(positions[30:, :2], axis=0) / sim.control_period
+    speed = np.linalg.norm(velocity, axis=1)
+    assert speed.max() < 0.05 * 1.05 and speed.min() > 0.05 * 0.95
+    # The direction is kept: 45 degrees.
+    np.testing.assert_allclose(velocity[:, 0], velocity[:, 1], atol=0.003)
+
+
+def test_joint_limits_are_never_exceeded(make_sim):
+    # Towards the base the elbow (A4) runs into its limit; outwards the arm stretches.
+    sim = make_sim(start_xy=(0.50, 0.0))
+    limit = iiwa7.POSITION_LIMITS - iiwa7.JOINT_MARGIN + 1e-3
+    worst_q, worst_dq = 0.0, 0.0
+    for twist in ([-0.1, 0.0], [0.1, 0.05]):
+        for _ in range(600):
+            sim.set_twist([*twist, 0.0, 0.0, 0.0, 0.0])
+            sim.step()
+            worst_q = max(worst_q, np.max(np.abs(sim.joint_positions()) / limit))
+            worst_dq = max(worst_dq,
+                           np.max(np.abs(sim.joint_velocities()) / iiwa7.VELOCITY_LIMITS))
+        if twist[0] < 0:
+            # It did reach the elbow limit (and stopped there rather than passing it).
+            assert abs(sim.joint_positions()[3]) == pytest.approx(limit[3], abs=0.01)
+            assert np.linalg.norm(sim.ee_velocity()[0]) < 0.01
+    assert worst_q <= 1.0
+    assert worst_dq <= 1.0
+
+
+def test_driving_into_an_obstacle_reports_contact_and_stops(make_sim):
+    box = BoxObstacle(center=(0.42, 0.0), half_extent=(0.03, 0.10))
+    disc = CylinderObstacle(center=(0.55, 0.15), radius=0.03)
+    sim = make_sim(obstacles=[box, disc], start_xy=(0.55, 0.0))
+    assert not sim.in_contact()
+    first = None
+    for i in range(300):
+        sim.set_twist([-0.1, 0.0, 0.0, 0.0, 0.0, 0.0])
+        sim.step()
+        if sim.in_contact() and first is None:
+            first = sim.ee_pose()[0]
+    assert first is not None
+    # The stylus touches the box's face: the flange axis is one stylus radius from it.
+    assert first[0] - (0.42 + 0.03) == pytest.approx(STYLUS_RADIUS, abs=3e-3)
+    contacts = sim.contacts()
+    assert {(c.link, c.body) for c in contacts} == {('tool_stylus', 'obstacle_0')}
+    assert sim.in_contact({'obstacle_0'}) and not sim.in_contact({'table'})
+    # It is held there: no pushing through.
+    assert sim.ee_pose()[0][0] > 0.42 + 0.03
+    sim.reset((0.55, 0.0))
+    assert not sim.in_contact()
+    drive(sim, [0.0, 0.1, 0.0, 0.0, 0.0, 0.0], 1.5)
+    assert {c.body for c in sim.contacts()} == {'obstacle_1'}
+
+
+def test_the_table_lies_below_the_plane(make_sim):
+    sim = make_sim(hold_plane=False)
+    for _ in range(200):
+        sim.set_twist([0.0, 0.0, -0.1, 0.0, 0.0, 0.0])
+        sim.step()
+        if sim.in_contact():
+            break
+    assert {c.body for c in sim.contacts()} == {'table'}
+    # The stylus tip meets the table top.
+    assert sim.ee_pose()[0][2] == pytest.approx(PLANE - TABLE_GAP + STYLUS_LENGTH, abs=3e-3)
+
+
+def test_reset_puts_the_flange_at_rest_on_the_plane_point(make_sim):
+    sim = make_sim()
+    drive(sim, [0.07, 0.07, 0.0, 0.0, 0.0, 0.0], 1.0)
+    t = sim.time
+    sim.set_twist([0.1, 0.0, 0.0, 0.0, 0.0, 0.0])
+    sim.reset((0.45, -0.15))
+    np.testing.assert_allclose(sim.ee_pose()[0], [0.45, -0.15, PLANE], atol=2e-3)
+    np.testing.assert_allclose(sim.joint_velocities(), 0.0, atol=1e-9)
+    assert sim.time == t
+    # A reset clears the command in force.
+    sim.step(10)
+    np.testing.assert_allclose(sim.ee_pose()[0], [0.45, -0.15, PLANE], atol=2e-3)
+    with pytest.raises(ConfigError, match='not reachable'):
+        sim.reset((0.95, 0.0))
+
+
+def test_same_commands_same_trajectory_and_sims_do_not_interfere(make_sim):
+    rng = np.random.default_rng(0)
+    commands = rng.uniform(-0.1, 0.1, (150, 2))
+    a, b = make_sim(), make_sim()
+    other = make_sim(obstacles=[BoxObstacle((0.5, 0.0), (0.02, 0.02))])
+    qa, qb = [], []
+    for v in commands:
+        a.set_twist([*v, 0.0, 0.0, 0.0, 0.0])
+        a.step()
+        other.set_twist([-v[0], v[1], 0.0, 0.0, 0.0, 0.0])
+        other.step()
+        qa.append(a.joint_positions())
+    for v in commands:
+        b.set_twist([*v, 0.0, 0.0, 0.0, 0.0])
+        b.step()
+        qb.append(b.joint_positions())
+    assert np.array_equal(np.array(qa), np.array(qb))
+    assert np.abs(np.array(qa)[-1] - np.array(qa)[0]).max() > 0.01
+
+
+def test_from_scenario_builds_its_obstacles_in_metres(make_sim):
+    scenario = load_scenario('one_obstacle')
+    (box,) = obstacles_from_scenario(scenario)
+    ob = scenario.obstacles[0]
+    np.testing.assert_allclose(box.center, scenario.to_plane(ob.center))
+    np.testing.assert_allclose(box.half_extent, np.asarray(ob.half_extent) * scenario.plane.scale)
+    sim = IiwaSim.from_scenario(scenario)
+    try:
+        assert sim.plane_height == scenario.height
+        np.testing.assert_allclose(sim.ee_pose()[0][:2], scenario.start_center_m, atol=2e-3)
+        # Drive at the box: contact comes one stylus radius before the scenario's obstacle.
+        start = sim.ee_pose()[0][:2]
+        direction = scenario.to_plane(ob.center) - start
+        direction /= np.linalg.norm(direction)
+        for _ in range(600):
+            sim.set_twist([*(0.1 * direction), 0.0, 0.0, 0.0, 0.0])
+            sim.step()
+            if sim.in_contact():
+                break
+        assert sim.in_contact({'obstacle_0'})
+        distance = scenario.signed_distance(sim.ee_pose()[0][:2])
+        assert distance == pytest.approx(STYLUS_RADIUS, abs=3e-3)
+    finally:
+        sim.close()
+
+
+def test_bad_arguments_raise(make_sim):
+    with pytest.raises(ConfigError, match='control_period'):
+        IiwaSim(time_step=0.003, control_period=0.01)
+    with pytest.raises(ConfigError, match='max_linear'):
+        IiwaSim(max_linear=0.0)
+    sim = make_sim()
+    with pytest.raises(DataError, match='twist'):
+        sim.set_twist([0.1, 0.0])
+
+
+def test_runs_at_least_20_times_faster_than_real_time(make_sim):
+    # 10 s at the driver's 100 Hz control rate.  CPU time of this process, so that other jobs on
+    # the machine do not decide the outcome.
+    sim = make_sim()
+    rng = np.random.default_rng(1)
+    commands = rng.uniform(-0.08, 0.08, (10, 2))
+    start = time.process_time()
+    for i in range(1000):
+        # A new direction every second, streamed at 100 Hz.
+        sim.set_twist([*commands[i // 100], 0.0, 0.0, 0.0, 0.0])
+        sim.step()
+    elapsed = time.process_time() - start
+    assert sim.time == pytest.approx(10.0)
+    assert sim.time / elapsed >= 20.0

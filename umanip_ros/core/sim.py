@@ -1,0 +1,435 @@
+"""A headless pybullet world of the iiwa 7 above a table with obstacles, under twist control.
+
+It stands in for the real robot behind the lbr_fri_ros2_stack driver: the arm takes Cartesian
+velocity commands (twists in ``lbr_link_0``) the way the driver's twist controller does -- a
+damped least-squares Jacobian step per control cycle, the twist clamped to ``max_linear`` /
+``max_angular``, joint position and velocity limits respected, and the command zeroed after
+``command_timeout`` seconds of sim time without a new one.  For the paper's task the controller
+also holds the plane: it tracks the commanded x-y velocity while a corrective term keeps the
+flange at the plane's height and the tool pointing down.  The joint steps drive pybullet's
+position motors; physics runs at ``time_step`` (2 ms) and control at ``control_period`` (10 ms,
+the FRI driver's 100 Hz).  Every contact of the arm with the table or an obstacle during a
+control cycle is recorded.  The arm carries a thin stylus below the flange (``tool_stylus`` in
+the URDF) and obstacles stand on the table up to just below the flange, so only the stylus can
+touch them: the arm passes over them, and the end effector is the near point the scenarios are
+drawn for (stylus radius 1 cm, inside the evaluation's clearance).  The same commands give the
+same trajectory, and several simulators can live in one process (each has its own pybullet
+client).
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet
+
+from umanip_ros.core import iiwa7
+from umanip_ros.core.errors import ConfigError, DataError
+from umanip_ros.core.scenario import load_scenario
+
+# Geometry of the world around the plane (m).  The stylus hangs STYLUS_LENGTH below the flange;
+# the table top lies TABLE_GAP below the flange's plane, obstacles rise from it to OBSTACLE_TOP
+# below the plane: the stylus reaches into them, the flange and the arm pass above them.
+STYLUS_LENGTH = 0.08
+STYLUS_RADIUS = 0.01
+TABLE_GAP = 0.10
+OBSTACLE_TOP = 0.02
+# The table's extent in x and y; its near edge stays clear of the upper arm, which dips below
+# the table top near the base when the plane lies higher than the shoulder (A2, 0.34 m).
+TABLE_X = (0.3, 1.0)
+TABLE_Y = (-0.6, 0.6)
+TABLE_THICKNESS = 0.05
+DEFAULT_XY = (0.55, 0.0)
+# pybullet's position motors (dimensionless, per physics step); high enough to hold the ramp to
+# a fraction of a millimetre against gravity.
+MOTOR_POSITION_GAINS = [1.0] * iiwa7.N_JOINTS
+MOTOR_VELOCITY_GAINS = [1.0] * iiwa7.N_JOINTS
+# pybullet reports contact points a little before touching; closer than this counts as touching.
+CONTACT_DISTANCE = 1e-3
+
+
+@dataclass(frozen=True)
+class BoxObstacle:
+    """An axis-aligned box standing on the table; ``center`` and ``half_extent`` (x, y) in m."""
+
+    center: tuple
+    half_extent: tuple
+
+
+@dataclass(frozen=True)
+class CylinderObstacle:
+    """An upright cylinder standing on the table; ``center`` (x, y) and ``radius`` in m."""
+
+    center: tuple
+    radius: float
+
+
+@dataclass(frozen=True)
+class Contact:
+    """The arm touching something: which link, which body, where, how deep.
+
+    ``body`` is ``'table'`` or ``'obstacle_<i>'`` (``i`` indexes the obstacles given to the
+    simulator); ``position`` is on the arm, in ``lbr_link_0``; ``depth`` >= 0 in m.
+    """
+
+    link: str
+    body: str
+    position: tuple
+    depth: float
+
+
+def obstacles_from_scenario(scenario):
+    """The obstacles of a :class:`umanip_ros.core.scenario.Scenario` in metres.
+
+    Boxes stay boxes and circles become upright cylinders; the order is the scenario's, so
+    ``obstacle_<i>`` in a :class:`Contact` is the scenario's ``obstacles[i]``.
+    """
+    result = []
+    for i, ob in enumerate(scenario.obstacles):
+        center = tuple(float(c) for c in scenario.to_plane(ob.center))
+        if ob.type == 'box':
+            half = tuple(float(h) * scenario.plane.scale for h in ob.half_extent)
+            result.append(BoxObstacle(center, half))
+        elif ob.type == 'circle':
+            result.append(CylinderObstacle(center, float(ob.radius) * scenario.plane.scale))
+        else:
+            raise ConfigError(f'{scenario.source}: obstacles[{i}].type: expected box or circle, '
+                              f'got {ob.type!r}')
+    return result
+
+
+def clamp_norm(v, limit):
+    """``v`` scaled down to norm ``limit`` if it is longer."""
+    n = float(np.linalg.norm(v))
+    return v * (limit / n) if n > limit else v
+
+
+class TwistController:
+    """Joint velocities that realise a twist: the twist controller's arithmetic, without pybullet.
+
+    Parameters
+    ----------
+    control_period : float
+        s, the cycle the joint step is integrated over (for the position limits).
+    plane_height : float or None
+        z of the plane (m).  When given, the commanded vz and angular velocity are replaced by a
+        corrective term towards this height and ``orientation`` (the paper's planar task); when
+        None, the full twist is tracked as given.
+    orientation : (3, 3) array
+        The held tool orientation, :data:`iiwa7.TOOL_DOWN` by default.
+    height_gain, orientation_gain : float
+        1/s: a height or orientation error is corrected at this rate.
+    damping, singular_threshold : float
+        The damped least-squares step damps by up to ``damping`` as the smallest singular value
+        of the Jacobian falls below ``singular_threshold`` (none above it, so tracking is exact
+        away from singularities).
+    null_gain : float
+        1/s, the pull towards :data:`iiwa7.Q_REST` in the null space.
+    joint_margin : float
+        rad kept from every position limit.
+    velocity_fraction : float
+        Joint velocities are kept below this fraction of their limits (the whole step is scaled,
+        so the Cartesian direction is kept).
+    """
+
+    def __init__(self, control_period=0.01, plane_height=None, orientation=iiwa7.TOOL_DOWN,
+                 height_gain=5.0, orientation_gain=5.0, max_correction_linear=0.1,
+                 max_correction_angular=0.5, damping=0.05, singular_threshold=0.05,
+                 null_gain=1.0, joint_margin=iiwa7.JOINT_MARGIN, velocity_fraction=0.9):
+        self.control_period = control_period
+        self.plane_height = plane_height
+        self.orientation = np.asarray(orientation, dtype=np.float64)
+        self.height_gain = height_gain
+        self.orientation_gain = orientation_gain
+        self.max_correction_linear = max_correction_linear
+        self.max_correction_angular = max_correction_angular
+        self.damping = damping
+        self.singular_threshold = singular_threshold
+        self.null_gain = null_gain
+        self.joint_margin = joint_margin
+        self.velocity_fraction = velocity_fraction
+
+    def task_velocity(self, position, rotation, twist):
+        """The 6-D end-effector velocity to realise for ``twist`` at this pose."""
+        if self.plane_height is None:
+            return np.asarray(twist, dtype=np.float64)
+        vz = self.height_gain * (self.plane_height - position[2])
+        vz = float(np.clip(vz, -self.max_correction_linear, self.max_correction_linear))
+        err = iiwa7.orientation_error(rotation, self.orientation)
+        w = clamp_norm(self.orientation_gain * err, self.max_correction_angular)
+        return np.concatenate([twist[:2], [vz], w])
+
+    def joint_velocity(self, q, twist):
+        """Joint velocity (7,) in rad/s for ``twist`` (6,) at joint positions ``q`` (7,)."""
+        position, rotation, jac = iiwa7.kinematics(q)
+        v = self.task_velocity(position, rotation, twist)
+        u, s, vt = np.linalg.svd(jac, full_matrices=False)
+        lam2 = 0.0
+        if s[-1] < self.singular_threshold:
+            lam2 = self.damping ** 2 * (1.0 - (s[-1] / self.singular_threshold) ** 2)
+        dq = vt.T @ ((s / (s * s + lam2)) * (u.T @ v))
+        # Null space of the undamped Jacobian: the rows of vt span its row space.
+        dq += self.null_gain * (np.eye(iiwa7.N_JOINTS) - vt.T @ vt) @ (iiwa7.Q_REST - q)
+        return self.limit(q, dq)
+
+    def limit(self, q, dq):
+        """``dq`` scaled into the velocity limits and cut so one period stays inside the range."""
+        limit = self.velocity_fraction * iiwa7.VELOCITY_LIMITS
+        peak = np.max(np.abs(dq) / limit)
+        if peak > 1.0:
+            dq = dq / peak
+        dt = self.control_period
+        low = (iiwa7.LOWER_LIMITS + self.joint_margin - q) / dt
+        high = (iiwa7.UPPER_LIMITS - self.joint_margin - q) / dt
+        # Outside the margin (it can only start there) the way back in is allowed, nothing more.
+        return np.clip(dq, np.minimum(low, 0.0), np.maximum(high, 0.0))
+
+
+class IiwaSim:
+    """The iiwa 7 in a headless pybullet world, driven by twists.
+
+    Parameters
+    ----------
+    obstacles : sequence of BoxObstacle / CylinderObstacle
+        In metres, standing on the table.
+    plane_height : float
+        z (m) of the flange's plane.
+    start_xy : (2,) array_like
+        Where the flange starts, in the plane (m); see :meth:`reset`.
+    time_step : float
+        Physics step (s).  2 ms keeps the contacts stable and runs about 30 times faster than
+        real time.
+    control_period : float
+        Control cycle (s); a whole number of physics steps.  One :meth:`step` is one cycle.
+    max_linear, max_angular : float
+        Norm limits of the commanded linear (m/s) and angular (rad/s) velocity.
+    command_timeout : float
+        s of sim time after a command's stamp at which it is replaced by zero.
+    hold_plane : bool
+        Track only the commanded vx, vy and hold the plane's height and the tool pointing down
+        (the paper's task); otherwise track the full twist.
+    gravity : bool
+    table_x, table_y : (2,) float
+        The table's extent (m); its top lies ``TABLE_GAP`` below the plane.
+    """
+
+    def __init__(self, obstacles=(), plane_height=0.30, start_xy=DEFAULT_XY, time_step=0.002,
+                 control_period=0.01, max_linear=0.1, max_angular=0.1, command_timeout=0.2,
+                 hold_plane=True, gravity=True, table_x=TABLE_X, table_y=TABLE_Y):
+        substeps = control_period / time_step
+        if time_step <= 0 or control_period <= 0 or abs(substeps - round(substeps)) > 1e-9:
+            raise ConfigError(f'control_period ({control_period} s) must be a positive whole '
+                              f'number of time_step ({time_step} s)')
+        for name, value in (('max_linear', max_linear), ('max_angular', max_angular),
+                            ('command_timeout', command_timeout)):
+            if not value > 0:
+                raise ConfigError(f'{name}: expected a positive number, got {value!r}')
+        self.obstacles = list(obstacles)
+        self.plane_height = float(plane_height)
+        self.time_step = float(time_step)
+        self.control_period = float(control_period)
+        self.substeps = int(round(substeps))
+        self.max_linear = float(max_linear)
+        self.max_angular = float(max_angular)
+        self.command_timeout = float(command_timeout)
+        self.controller = TwistController(
+            control_period=self.control_period,
+            plane_height=self.plane_height if hold_plane else None)
+        self._steps = 0
+        self._twist = np.zeros(6)
+        self._stamp = -np.inf
+        self._contacts = []
+        self._client = pybullet.connect(pybullet.DIRECT)
+        try:
+            self._build(gravity, table_x, table_y)
+            self.reset(start_xy)
+        except Exception:
+            self.close()
+            raise
+
+    @classmethod
+    def from_scenario(cls, scenario, **kwargs):
+        """A simulator for a scenario (a :class:`Scenario`, or a name or path to load).
+
+        Its obstacles, plane height and start (the start region's centre) come from the
+        scenario; ``kwargs`` go to the constructor.
+        """
+        if not hasattr(scenario, 'obstacles'):
+            scenario = load_scenario(scenario)
+        kwargs.setdefault('start_xy', scenario.start_center_m)
+        return cls(obstacles=obstacles_from_scenario(scenario), plane_height=scenario.height,
+                   **kwargs)
+
+    # -- the world ---------------------------------------------------------------------------
+    def _call(self, fn, *args, **kwargs):
+        return fn(*args, physicsClientId=self._client, **kwargs)
+
+    def _build(self, gravity, table_x, table_y):
+        self._call(pybullet.setTimeStep, self.time_step)
+        self._call(pybullet.setGravity, 0.0, 0.0, -9.81 if gravity else 0.0)
+        # Contact pairs in a fixed order, so that a rerun reproduces a trajectory bit for bit.
+        self._call(pybullet.setPhysicsEngineParameter, deterministicOverlappingPairs=1)
+        path = iiwa7.urdf_path()
+        if not path.is_file():
+            raise ConfigError(f'robot model {path} does not exist; expected iiwa7.urdf in the '
+                              f'share folder (set UMANIP_SHARE_DIR)')
+        self.robot = self._call(pybullet.loadURDF, str(path), useFixedBase=True)
+        joints, links = {}, {-1: iiwa7.BASE_FRAME}
+        for j in range(self._call(pybullet.getNumJoints, self.robot)):
+            info = self._call(pybullet.getJointInfo, self.robot, j)
+            joints[info[1].decode()] = j
+            links[j] = info[12].decode()
+        index = {name: j for j, name in links.items()}
+        missing = [n for n in iiwa7.JOINT_NAMES if n not in joints]
+        if iiwa7.EE_FRAME not in index:
+            missing.append(iiwa7.EE_FRAME)
+        if missing:
+            raise ConfigError(f'robot model {path}: missing joints or links {missing}')
+        self._joints = [joints[n] for n in iiwa7.JOINT_NAMES]
+        self._ee = index[iiwa7.EE_FRAME]
+        self._link_names = links
+        self._bodies = {}
+        top = self.plane_height - TABLE_GAP
+        half = [(table_x[1] - table_x[0]) / 2, (table_y[1] - table_y[0]) / 2,
+                TABLE_THICKNESS / 2]
+        center = [(table_x[0] + table_x[1]) / 2, (table_y[0] + table_y[1]) / 2,
+                  top - TABLE_THICKNESS / 2]
+        shape = self._call(pybullet.createCollisionShape, pybullet.GEOM_BOX, halfExtents=half)
+        self.table = self._call(pybullet.createMultiBody, 0, shape, -1, center)
+        self._bodies[self.table] = 'table'
+        height = TABLE_GAP - OBSTACLE_TOP
+        for i, ob in enumerate(self.obstacles):
+            if isinstance(ob, BoxObstacle):
+                shape = self._call(pybullet.createCollisionShape, pybullet.GEOM_BOX,
+                                   halfExtents=[ob.half_extent[0], ob.half_extent[1], height / 2])
+            elif isinstance(ob, CylinderObstacle):
+                shape = self._call(pybullet.createCollisionShape, pybullet.GEOM_CYLINDER,
+                                   radius=ob.radius, height=height)
+            else:
+                raise ConfigError(f'obstacles[{i}]: expected a BoxObstacle or CylinderObstacle, '
+                                  f'got {ob!r}')
+            body = self._call(pybullet.createMultiBody, 0, shape, -1,
+                              [ob.center[0], ob.center[1], top + height / 2])
+            self._bodies[body] = f'obstacle_{i}'
+
+    def close(self):
+        """Disconnect from pybullet; the simulator cannot be used afterwards."""
+        if self._client is not None and self._call(pybullet.isConnected):
+            pybullet.disconnect(physicsClientId=self._client)
+        self._client = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # -- commands ----------------------------------------------------------------------------
+    @property
+    def time(self):
+        """Sim time in s (whole physics steps since construction; :meth:`reset` keeps it)."""
+        return self._steps * self.time_step
+
+    def set_twist(self, twist, t=None):
+        """Command a twist ``(vx, vy, vz, wx, wy, wz)`` in ``lbr_link_0`` (m/s, rad/s).
+
+        ``t`` is the command's stamp in sim seconds (default: now); the command holds until
+        ``command_timeout`` after it.  The linear and angular parts are clamped to
+        ``max_linear`` / ``max_angular``.  With ``hold_plane`` only vx, vy are tracked.
+        """
+        v = np.asarray(twist, dtype=np.float64)
+        if v.shape != (6,) or not np.all(np.isfinite(v)):
+            raise DataError(f'twist: expected 6 finite numbers (vx vy vz wx wy wz), got {twist!r}')
+        self._twist = np.concatenate([clamp_norm(v[:3], self.max_linear),
+                                      clamp_norm(v[3:], self.max_angular)])
+        self._stamp = self.time if t is None else float(t)
+
+    def commanded_twist(self):
+        """The twist in force now: the last command, or zero once it has timed out."""
+        if self.time - self._stamp > self.command_timeout + 1e-9:
+            return np.zeros(6)
+        return self._twist.copy()
+
+    def step(self, n=1):
+        """Advance ``n`` control periods: one controller update and its physics steps each.
+
+        :meth:`contacts` then holds every contact made during these ``n`` periods.
+        """
+        self._contacts = []
+        for _ in range(int(n)):
+            q, _ = self._joint_state()
+            dq = self.controller.joint_velocity(q, self.commanded_twist())
+            for k in range(self.substeps):
+                # The position target moves along the cycle's ramp from the measured q, so the
+                # motors follow the joint step without a staircase or a lead.
+                target = q + dq * (k * self.time_step)
+                self._call(pybullet.setJointMotorControlArray, self.robot, self._joints,
+                           pybullet.POSITION_CONTROL, targetPositions=target,
+                           targetVelocities=dq, forces=iiwa7.EFFORT_LIMITS,
+                           positionGains=MOTOR_POSITION_GAINS,
+                           velocityGains=MOTOR_VELOCITY_GAINS)
+                self._call(pybullet.stepSimulation)
+                self._steps += 1
+                self._record_contacts()
+
+    def reset(self, xy):
+        """Put the flange at plane point ``xy`` (m) with the tool down, at rest; clear commands.
+
+        Raises :class:`ConfigError` if the point is out of reach.
+        """
+        q = iiwa7.inverse_kinematics_plane(np.asarray(xy, dtype=np.float64),
+                                           self.plane_height)
+        for j, qj in zip(self._joints, q):
+            self._call(pybullet.resetJointState, self.robot, j, float(qj), 0.0)
+        self._call(pybullet.setJointMotorControlArray, self.robot, self._joints,
+                   pybullet.POSITION_CONTROL, targetPositions=q,
+                   targetVelocities=np.zeros(iiwa7.N_JOINTS), forces=iiwa7.EFFORT_LIMITS)
+        self._twist = np.zeros(6)
+        self._stamp = -np.inf
+        self._contacts = []
+        self._call(pybullet.performCollisionDetection)
+        self._record_contacts()
+
+    # -- state -------------------------------------------------------------------------------
+    def _joint_state(self):
+        states = self._call(pybullet.getJointStates, self.robot, self._joints)
+        return (np.array([s[0] for s in states]), np.array([s[1] for s in states]))
+
+    def joint_positions(self):
+        """(7,) rad, joints ``lbr_A1`` .. ``lbr_A7``."""
+        return self._joint_state()[0]
+
+    def joint_velocities(self):
+        """(7,) rad/s."""
+        return self._joint_state()[1]
+
+    def ee_pose(self):
+        """Position (3,) in m and quaternion (x, y, z, w) of ``lbr_link_ee`` in ``lbr_link_0``."""
+        s = self._call(pybullet.getLinkState, self.robot, self._ee, computeForwardKinematics=True)
+        return np.array(s[4]), np.array(s[5])
+
+    def ee_velocity(self):
+        """Linear (3,) m/s and angular (3,) rad/s velocity of ``lbr_link_ee``."""
+        s = self._call(pybullet.getLinkState, self.robot, self._ee, computeLinkVelocity=True,
+                       computeForwardKinematics=True)
+        return np.array(s[6]), np.array(s[7])
+
+    def _record_contacts(self):
+        for c in self._call(pybullet.getContactPoints, bodyA=self.robot):
+            if c[8] > CONTACT_DISTANCE or c[2] not in self._bodies:
+                continue
+            contact = Contact(link=self._link_names.get(c[3], str(c[3])),
+                              body=self._bodies[c[2]], position=tuple(c[5]),
+                              depth=max(0.0, -float(c[8])))
+            if all((k.link, k.body) != (contact.link, contact.body) for k in self._contacts):
+                self._contacts.append(contact)
+
+    def contacts(self):
+        """Contacts of the arm with the table or an obstacle during the last :meth:`step`.
+
+        One :class:`Contact` per (link, body) pair, the first point seen.
+        """
+        return list(self._contacts)
+
+    def in_contact(self, bodies=None):
+        """Whether the arm touched anything (or one of ``bodies``, e.g. ``{'table'}``)."""
+        return any(bodies is None or c.body in bodies for c in self._contacts)
