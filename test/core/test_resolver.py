@@ -6,7 +6,7 @@ import pytest
 from umanip_ros.core.errors import ConfigError, DataError
 from umanip_ros.core.resolver import (
     ConflictResolver, branch_span, cluster_uncertain, episode_choices, find_action_choices,
-    mean_nn_distance, outside_choice, select_uncertain,
+    mean_nn_distance, outside_choice, select_uncertain, visit_order,
 )
 
 FAST = dict(mean_steps=600, variance_steps=600)
@@ -69,10 +69,21 @@ def test_removal_takes_actions_farther_than_r_from_the_choice():
                                   [False, False, True, True])
 
 
-def test_each_demonstration_takes_its_majority_choice():
-    assignment = np.array([0, 0, 1, 1, 1, 0, 1])
-    member_eps = np.array([4, 4, 4, 7, 7, 7, 9])
+def test_each_demonstration_takes_the_choice_it_leaves_the_region_with():
+    # 4 arrives with choice 1 and leaves with 0; 7 leaves with 1; 9 has one sample.
+    assignment = np.array([1, 1, 1, 1, 0, 0, 0, 1, 1, 0, 1, 1, 1])
+    member_eps = np.array([4, 4, 4, 4, 4, 4, 7, 7, 7, 7, 7, 7, 9])
     assert episode_choices(assignment, member_eps) == {4: 0, 7: 1, 9: 1}
+    # with every sample voting, 4 would count as choice 1
+    assert episode_choices(assignment, member_eps, exit_fraction=1.0)[4] == 1
+
+
+def test_clusters_are_decided_in_the_order_the_demonstrations_reach_them():
+    episodes = np.repeat([0, 1], 10)
+    labels = np.full(20, -1)
+    labels[[7, 8, 17, 18]] = 0      # late in both demonstrations
+    labels[[1, 2, 11]] = 1          # early
+    assert visit_order(labels, episodes) == [1, 0]
 
 
 def test_branch_runs_until_the_demonstration_rejoins():

@@ -183,10 +183,30 @@ def outside_choice(actions, chosen, r):
     return np.linalg.norm(np.asarray(actions) - chosen, axis=1) > r
 
 
-def episode_choices(assignment, member_episodes):
-    """The choice of each demonstration in a cluster: the mode most of its samples took."""
-    return {int(e): int(np.bincount(assignment[member_episodes == e]).argmax())
-            for e in np.unique(member_episodes)}
+def episode_choices(assignment, member_episodes, exit_fraction=1 / 3):
+    """The choice of each demonstration in a conflict region: the mode it leaves the region with.
+
+    ``assignment`` and ``member_episodes`` are in time order within each demonstration.  Only
+    the last ``exit_fraction`` of a demonstration's samples in the region vote: where routes
+    meet and part again (between two obstacles), the way a demonstration came in is the
+    previous choice, and the way it goes out is the choice made here.
+    """
+    choices = {}
+    for e in np.unique(member_episodes):
+        mine = assignment[member_episodes == e]
+        tail = mine[len(mine) - max(1, int(np.ceil(len(mine) * exit_fraction))):]
+        choices[int(e)] = int(np.bincount(tail).argmax())
+    return choices
+
+
+def visit_order(labels, episodes):
+    """Cluster labels sorted by when the demonstrations reach them (median phase in [0, 1])."""
+    phase = np.zeros(len(labels))
+    for e in np.unique(episodes):
+        rows = np.flatnonzero(episodes == e)
+        phase[rows] = np.linspace(0.0, 1.0, len(rows)) if len(rows) > 1 else 0.0
+    found = [lab for lab in range(labels.max() + 1) if np.any(labels == lab)]
+    return sorted(found, key=lambda lab: (float(np.median(phase[labels == lab])), lab))
 
 
 def branch_span(in_cluster, agrees, run=5):
@@ -354,7 +374,10 @@ class ConflictResolver:
             local = cluster_uncertain(zs[idx], uncertain, radius, self.min_samples)
             removed_before = int(np.sum(~keep))
             conflicts = 0
-            for lab in range(local.max() + 1):
+            # Earlier decisions change later conflicts (which side of the first obstacle decides
+            # where the demonstrations arrive at the second), so decide in the order visited.
+            order = visit_order(local, episodes[idx]) if consistent else range(local.max() + 1)
+            for lab in order:
                 members = idx[local == lab]
                 cluster = self._decide(len(self.clusters_), p, members, za, zs, keep,
                                        episodes if consistent else None, radius)
@@ -375,27 +398,34 @@ class ConflictResolver:
 
     def _decide(self, label, pass_index, members, za, zs, keep, episodes, radius):
         """Find a cluster's action choices and remove the rejected ones from ``keep``."""
-        choices = find_action_choices(za[members], self.bandwidth, self.min_samples,
-                                      random_state=self.random_state)
+        # A decision taken earlier in this pass may already have removed some members.
+        live = members[keep[members]]
         a_n = self.action_normalizer_
+        if len(live) < self.min_samples:
+            return ConflictCluster(label, pass_index, members, 0, np.full(za.shape[1], np.nan),
+                                   np.zeros((0, za.shape[1])), np.zeros(0, dtype=np.int64))
+        choices = find_action_choices(za[live], self.bandwidth, self.min_samples,
+                                      random_state=self.random_state)
         cluster = ConflictCluster(label, pass_index, members, choices.n_choices,
                                   a_n.inverse(choices.chosen), a_n.inverse(choices.modes),
                                   choices.counts)
         if not cluster.is_conflict:
             return cluster
+        members = live
         if episodes is None:
             drop = members[outside_choice(za[members], choices.chosen, self.r)]
         else:
-            drop = self._reject_branches(cluster, choices, za, zs, keep, episodes, radius)
+            drop = self._reject_branches(members, cluster, choices, za, zs, keep, episodes,
+                                         radius)
         cluster.removed = int(np.sum(keep[drop]))
         keep[drop] = False
         return cluster
 
-    def _reject_branches(self, cluster, choices, za, zs, keep, episodes, radius):
+    def _reject_branches(self, members, cluster, choices, za, zs, keep, episodes, radius):
         # The conflict region is the cluster dilated by the DBSCAN radius: a demonstration that
         # passes right beside the uncertain samples took part in the same decision.
         kept = np.flatnonzero(keep)
-        near = cKDTree(zs[cluster.members]).query(zs[kept], k=1, distance_upper_bound=radius)[0]
+        near = cKDTree(zs[members]).query(zs[kept], k=1, distance_upper_bound=radius)[0]
         region = kept[np.isfinite(near)]
         sq = ((za[region, None, :] - choices.modes[None]) ** 2).sum(-1)
         assignment = np.argmin(sq, axis=1)

@@ -13,7 +13,7 @@ values shown)::
 
     name: one_obstacle                   # defaults to the file name
     description: free text
-    plane*: {origin: [0.55, 0.0, 0.30], scale: 0.2}     # metres, metres per normalised unit
+    plane*: {origin: [0.48, 0.0, 0.55], scale: 0.2}     # metres, metres per normalised unit
     start*: {center: [0.9, 0.0], half_extent: [0.04, 0.12]}   # start region, a box
     goal*: {center: [-0.8, 0.0], radius: 0.08}              # goal region, a disc
     obstacles:                           # default: none
@@ -27,7 +27,7 @@ values shown)::
       noise: 0.15                # std of the heading (rad) and relative speed wobble
       noise_correlation_s: 0.5   # how smooth the wobble is (Ornstein-Uhlenbeck time constant)
       rate_hz: 100.0             # command rate of the demonstrations
-      waypoint_tolerance: 0.02   # m, how close the teacher gets before turning to the next
+      waypoint_tolerance: 0.01   # m, how close the teacher gets before turning to the next
       route_choice: quota        # quota: routes get their share of the demonstrations by
                                  # weight, in random order; random: each draws by the weights
       seed: 0
@@ -36,15 +36,17 @@ values shown)::
       trials: 20
       timeout_s: 40.0
       max_speed: 0.1             # m/s, commands are clamped to this norm
-      clearance: 0.03            # m, obstacles are inflated by this much
+      clearance: 0.015           # m, obstacles are inflated by this much
       stall_window_s: 5.0        # a timeout is a stall if it barely moved during this window
       seed: 1
 
 The goal centre is every route's last waypoint implicitly.  Loading checks the schema (unknown
-keys included, to catch typos) and that the scenario is solvable: the goal, the start region and
-every route -- from each corner of the start region through its waypoints to the goal -- keep
-``evaluation.clearance`` from every obstacle.  Every problem raises :class:`ConfigError` naming
-the file and the key.  The metric queries of :class:`Scenario` take and return metres.
+keys included, to catch typos) and that the scenario is solvable: the goal region and the start
+region keep ``evaluation.clearance`` from every obstacle, and every route -- from the centre and
+each corner of the start region through its waypoints to the goal -- keeps ``clearance +
+teacher.waypoint_tolerance`` (the teacher turns that early).  Every problem raises
+:class:`ConfigError` naming the file and the key.  The metric queries of :class:`Scenario` take
+and return metres.
 """
 
 from dataclasses import dataclass, field, fields
