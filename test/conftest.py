@@ -26,7 +26,9 @@ def _run_domain_id(pid):
 
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-os.environ['ROS_DOMAIN_ID'] = str(_run_domain_id(os.getpid()))
+# UMANIP_TEST_DOMAIN_ID pins the id, e.g. for a developer who runs DDS tests beside others.
+os.environ['ROS_DOMAIN_ID'] = os.environ.get('UMANIP_TEST_DOMAIN_ID') or str(
+    _run_domain_id(os.getpid()))
 os.environ['MPLBACKEND'] = 'Agg'
 
 if importlib.util.find_spec('umanip_ros') is None:

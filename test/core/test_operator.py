@@ -1,0 +1,98 @@
+"""The scripted operator: buttons, steering through the space mouse, letting go, timeouts.
+
+A point mass stands in for the robot, driven the way a relay drives the real one: the latest
+``/spacenav/twist`` holds until 0.2 s without a new one, then zero.
+"""
+
+import numpy as np
+import pytest
+
+from umanip_ros.core import operator as op
+from umanip_ros.core.errors import UmanipError
+from umanip_ros.core.scenario import load_scenario
+from umanip_ros.core.spacenav import ButtonGestures, SpaceMouse
+from umanip_ros.core.teacher import ScriptedTeacher
+
+DT = 0.01
+STALE_S = 0.2
+
+
+def make_operator(**kwargs):
+    scenario = load_scenario('one_obstacle')
+    teacher = ScriptedTeacher(scenario, seed=0, n_demonstrations=2)
+    return scenario, op.Operator(teacher, SpaceMouse(seed=0), **kwargs)
+
+
+def demonstrate(operator, index, freeze=False, max_s=80.0):
+    """Run one demonstration on a point mass; returns the outputs and the path."""
+    start, _ = operator.begin(index)
+    xy = start.copy()
+    held, held_at = np.zeros(2), -np.inf
+    outputs, path = [], []
+    t = 0.0
+    operator.go(t)
+    while operator.state not in op.FINISHED and t < max_s:
+        for out in operator.poll(t, xy):
+            outputs.append(out)
+            if out.twist is not None:
+                held, held_at = out.twist[:2], t
+        command = held if t - held_at <= STALE_S else np.zeros(2)
+        if not freeze:
+            xy = xy + command * DT
+        path.append(xy.copy())
+        t += DT
+    return outputs, np.array(path)
+
+
+def test_a_demonstration_presses_start_moves_lets_go_and_presses_stop():
+    scenario, operator = make_operator()
+    outputs, path = demonstrate(operator, 0)
+    assert operator.state == op.STATE_DONE
+    assert operator.teacher.done and scenario.in_goal(path[-1])
+    assert not scenario.collides(path, clearance=0.0).any()
+
+    presses = [o for o in outputs if o.twist is None]
+    assert [o.buttons for o in presses] == [[1, 0], [0, 0], [0, 1], [0, 0]]
+    assert presses[1].time - presses[0].time == pytest.approx(0.15, abs=DT)
+    twists = [o for o in outputs if o.twist is not None]
+    # Moving starts a reaction time after the start press is released ...
+    assert twists[0].time - presses[1].time == pytest.approx(0.3, abs=DT)
+    # ... ends with one zero message after letting go, and only then comes the stop press.
+    assert not np.any(twists[-1].axes)
+    assert sum(not np.any(o.axes) for o in twists) == 1
+    assert twists[-1].time < presses[2].time
+    assert all(o.buttons == [0, 0] for o in twists)
+
+    decoder = ButtonGestures()
+    gestures = [g for g in (decoder.update(o.buttons) for o in outputs) if g]
+    assert gestures == ['start', 'stop']
+
+
+def test_a_stuck_demonstration_is_discarded():
+    _, operator = make_operator(timeout_s=2.0)
+    outputs, _ = demonstrate(operator, 0, freeze=True)
+    assert operator.state == op.STATE_FAILED
+    decoder = ButtonGestures()
+    gestures = [g for g in (decoder.update(o.buttons) for o in outputs) if g]
+    assert gestures == ['start', 'discard']
+
+
+def test_routes_follow_the_teacher_plan():
+    scenario, operator = make_operator()
+    routes = []
+    for index in range(2):
+        demonstrate(operator, index)
+        routes.append(operator.route)
+    assert sorted(routes) == ['left', 'right']
+    plan = ScriptedTeacher(scenario, seed=0, n_demonstrations=2).route_plan(0)
+    assert routes == plan
+
+
+def test_sequence_is_enforced():
+    _, operator = make_operator()
+    with pytest.raises(UmanipError, match='go'):
+        operator.go(0.0)
+    operator.begin(0)
+    operator.go(0.0)
+    with pytest.raises(UmanipError, match='begin'):
+        operator.begin(1)

@@ -1,0 +1,170 @@
+"""Shared fixtures for the node tests: rclpy contexts, spinning graphs, node processes.
+
+Every test gets its own ``rclpy.Context`` (on the run's ``ROS_DOMAIN_ID``, see
+``test/conftest.py``), so nothing leaks between tests.  :class:`Graph` spins the nodes under test
+and the test's own probe nodes in a ``MultiThreadedExecutor`` on a background thread; tests wait
+for what they expect with :meth:`Graph.wait_for`, a bounded polling loop.  ``node_processes``
+runs node modules as separate processes with the test's environment (same domain, localhost
+discovery) and terminates them all afterwards.  ``declared_defaults`` reads a node's declared
+parameter defaults, for the tests that compare them with ``config/<node>.yaml``.
+"""
+
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+
+def wait_until(predicate, timeout, what, period=0.01):
+    """Poll ``predicate`` until it returns something truthy; fail after ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = predicate()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise AssertionError(f'timed out after {timeout} s waiting for {what}')
+        time.sleep(period)
+
+
+class Graph:
+    """Nodes of one context, spun by a multi-threaded executor in a background thread."""
+
+    def __init__(self):
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.executor = MultiThreadedExecutor(num_threads=4, context=self.context)
+        self.nodes = []
+        self._thread = None
+        self._stop = threading.Event()
+
+    def add(self, node):
+        """Spin ``node`` (built with ``context=graph.context``); returns it."""
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._spin, daemon=True)
+            self._thread.start()
+        return node
+
+    def probe(self, name, sim_time=False):
+        """A plain node for the test's own publishers and subscriptions, spinning."""
+        overrides = [Parameter('use_sim_time', value=True)] if sim_time else []
+        return self.add(Node(name, context=self.context, parameter_overrides=overrides))
+
+    def _spin(self):
+        while not self._stop.is_set() and self.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except rclpy.executors.ExternalShutdownException:
+                return
+
+    def wait_for(self, predicate, timeout=10.0, what='the condition'):
+        return wait_until(predicate, timeout, what)
+
+    def close(self):
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+        self.executor.shutdown(timeout_sec=2.0)
+        for node in reversed(self.nodes):
+            node.destroy_node()
+        self.context.try_shutdown()
+
+
+@pytest.fixture
+def ros_context():
+    """Factory of initialised ``rclpy.Context`` objects, all shut down after the test."""
+    contexts = []
+
+    def make():
+        context = Context()
+        rclpy.init(context=context)
+        contexts.append(context)
+        return context
+
+    yield make
+    for context in contexts:
+        context.try_shutdown()
+
+
+@pytest.fixture
+def ros_graph():
+    """Factory of :class:`Graph` objects, all closed after the test."""
+    graphs = []
+
+    def make():
+        graph = Graph()
+        graphs.append(graph)
+        return graph
+
+    yield make
+    for graph in graphs:
+        graph.close()
+
+
+@pytest.fixture
+def declared_defaults():
+    """``defaults(node)``: the parameters ``node`` declares with a value, less rclpy's own."""
+
+    def defaults(node):
+        builtin = Node('builtin_parameters', context=node.context)
+        own = set(builtin._parameters)
+        builtin.destroy_node()
+        return {name: p.value for name, p in node._parameters.items()
+                if name not in own and p.type_ != Parameter.Type.NOT_SET}
+
+    return defaults
+
+
+def ros_args(params):
+    """``--ros-args -p name:=value ...`` for a dict of parameters (YAML-style values)."""
+    args = ['--ros-args']
+    for name, value in params.items():
+        if isinstance(value, bool):
+            text = 'true' if value else 'false'
+        elif isinstance(value, (list, tuple)):
+            text = '[' + ','.join(repr(float(v)) for v in value) + ']'
+        else:
+            text = str(value)
+        args += ['-p', f'{name}:={text}']
+    return args
+
+
+@pytest.fixture
+def node_processes(tmp_path):
+    """Factory starting ``python -m <module>`` node processes; all terminated afterwards.
+
+    ``start(module, params)`` returns the ``Popen``; its output goes to a log file in
+    ``tmp_path``, whose text ``proc.read_log()`` returns (for assertion messages).
+    """
+    procs = []
+
+    def start(module, params=None):
+        log = open(tmp_path / f'{module.rsplit(".", 1)[-1]}.log', 'w')
+        proc = subprocess.Popen([sys.executable, '-m', module, *ros_args(params or {})],
+                                stdout=log, stderr=subprocess.STDOUT, env=os.environ.copy())
+        proc.read_log = lambda: Path(log.name).read_text()
+        procs.append((proc, log))
+        return proc
+
+    yield start
+    for proc, _ in procs:
+        if proc.poll() is None:
+            proc.terminate()
+    for proc, log in procs:
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        log.close()
