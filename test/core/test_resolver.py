@@ -153,3 +153,8 @@ def test_bad_data_is_refused():
         ConflictResolver().fit(np.zeros((3, 2)), np.zeros((4, 2)))
     with pytest.raises(DataError, match='episodes'):
         ConflictResolver().fit(np.zeros((3, 2)), np.zeros((3, 2)), episodes=[0, 1])
+
+
+def test_public_import_path():
+    from umanip_ros.core import ConflictResolver as exported
+    assert exported is ConflictResolver

@@ -1,1 +1,35 @@
-"""The ROS-free core of umanip_ros: data, models and the curation algorithm on numpy arrays."""
+"""The ROS-free core of umanip_ros: data, models and the curation algorithm on numpy arrays.
+
+``from umanip_ros.core import ConflictResolver`` (and the other names below) works; they are
+imported on first use, so that a node that needs only the kinematics or a saved policy does not
+pay for importing torch and scikit-learn.
+"""
+
+import importlib
+
+_EXPORTS = {
+    'ConflictResolver': 'umanip_ros.core.resolver',
+    'AleatoricUncertainty': 'umanip_ros.core.uncertainty',
+    'BCPolicy': 'umanip_ros.core.policy',
+    'MDNPolicy': 'umanip_ros.core.policy',
+    'load_policy': 'umanip_ros.core.policy',
+    'CurationParams': 'umanip_ros.core.config',
+    'curate': 'umanip_ros.core.pipeline',
+    'Dataset': 'umanip_ros.core.dataset',
+    'read_dataset': 'umanip_ros.core.bagio',
+    'load_scenario': 'umanip_ros.core.scenario',
+    'UmanipError': 'umanip_ros.core.errors',
+    'BagFormatError': 'umanip_ros.core.errors',
+    'ConfigError': 'umanip_ros.core.errors',
+    'DataError': 'umanip_ros.core.errors',
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name):
+    if name not in _EXPORTS:
+        raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
+    value = getattr(importlib.import_module(_EXPORTS[name]), name)
+    globals()[name] = value
+    return value
