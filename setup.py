@@ -20,6 +20,10 @@ CONSOLE_SCRIPTS = [
     'iiwa_sim = umanip_ros.nodes.iiwa_sim:main',
     'ee_pose = umanip_ros.nodes.ee_pose:main',
     'scripted_teacher = umanip_ros.nodes.scripted_teacher:main',
+    'teleop_relay = umanip_ros.nodes.teleop_relay:main',
+    'curator = umanip_ros.nodes.curator:main',
+    'policy = umanip_ros.nodes.policy:main',
+    'replay = umanip_ros.nodes.replay:main',
 ]
 
 

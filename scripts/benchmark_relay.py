@@ -1,0 +1,234 @@
+#!/usr/bin/env python3
+"""Benchmark the teleop relay: its added latency, and recording at 1 kHz input without loss.
+
+The relay runs in its own process, as ``ros2 run umanip_ros teleop_relay`` would, with its
+default executor; this script is the space mouse and the robot.  It publishes ``/spacenav/twist``
+at ``--rate`` (1000 Hz) for ``--duration`` s with a sequence number in ``linear.x`` (the relay
+runs with scale 1, no dead band and no effective speed limit, so its command carries the number
+unchanged) and ``/lbr/state/pose`` at ``--pose-rate`` (100 Hz), and records one demonstration
+meanwhile through ``~/start_demo`` / ``~/stop_demo``.
+
+What is measured.  This process subscribes to both ``/spacenav/twist`` and
+``/lbr/command/twist``.  For input ``i``, ``t_direct(i)`` is when the DDS layer of this process
+received it (rmw ``received_timestamp``) and ``t_relay(i)`` when it received the first relayed
+command carrying ``i``.  The added latency ``t_relay(i) - t_direct(i)`` is how much later a
+subscriber (the robot) gets the command through the relay than straight from the space mouse:
+the relay's own processing plus the one extra DDS hop, on one machine.  Both stamps are taken by
+the middleware's threads, so this process's Python scheduling does not enter them.  Inputs that
+never come back relayed count as lost commands (reported separately from the recording).
+
+Zero loss of the recording: every input ``i`` appears among the bag's commands, and the bag
+holds exactly the poses sent.  The relay also republishes at its 100 Hz rate, so the bag holds
+more commands than inputs; the script checks that each input is there.
+
+Run ``python scripts/benchmark_relay.py`` (``--help`` for options).  DDS stays on this machine
+(``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) in domain ``--domain-id`` (default: from the
+process id).
+"""
+
+import argparse
+import os
+from pathlib import Path
+import shutil
+import signal
+import struct
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+import numpy as np
+
+SESSION = 'bench'
+PROCESS_TIMEOUT_S = 30.0
+
+
+def parse_args(argv):
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--rate', type=float, default=1000.0, help='input rate in Hz (1000)')
+    parser.add_argument('--duration', type=float, default=10.0,
+                        help='seconds of recorded input (10)')
+    parser.add_argument('--pose-rate', type=float, default=100.0, help='pose rate in Hz (100)')
+    parser.add_argument('--warmup', type=float, default=1.0,
+                        help='seconds of input before the measurement (1)')
+    parser.add_argument('--domain-id', type=int, default=None,
+                        help='ROS_DOMAIN_ID (default: 1..101 from the process id)')
+    parser.add_argument('--storage', default='mcap', choices=('mcap', 'sqlite3'))
+    parser.add_argument('--keep', action='store_true', help='keep the recorded bag')
+    return parser.parse_args(argv)
+
+
+def _sequence(cdr):
+    """``linear.x`` of a CDR-encoded Twist: after the 4-byte encapsulation header."""
+    return int(struct.unpack_from('<d', cdr, 4)[0])
+
+
+class Probe:
+    """The space mouse and the robot: publishes inputs and poses, collects receive times."""
+
+    def __init__(self, node):
+        from geometry_msgs.msg import PoseStamped, Twist
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from std_srvs.srv import Trigger
+
+        from umanip_ros.core.bag_schema import COMMAND_TOPIC, POSE_TOPIC
+        from umanip_ros.nodes.teleop_relay import TWIST_TOPIC
+
+        self.node = node
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        self.twist_pub = node.create_publisher(Twist, TWIST_TOPIC, qos)
+        self.pose_pub = node.create_publisher(PoseStamped, POSE_TOPIC, qos)
+        self.direct, self.relayed = {}, {}
+        # Raw subscriptions: the sequence number is read straight from the CDR bytes, which
+        # keeps this process's own load (it shares the machine with the relay) down.
+        node.create_subscription(Twist, TWIST_TOPIC, self._on_direct, qos, raw=True)
+        node.create_subscription(Twist, COMMAND_TOPIC, self._on_relayed, qos, raw=True)
+        self.start = node.create_client(Trigger, '/teleop_relay/start_demo')
+        self.stop = node.create_client(Trigger, '/teleop_relay/stop_demo')
+        self.Twist, self.PoseStamped = Twist, PoseStamped
+
+    def _on_direct(self, data, info):
+        self.direct.setdefault(_sequence(data), info['received_timestamp'])
+
+    def _on_relayed(self, data, info):
+        self.relayed.setdefault(_sequence(data), info['received_timestamp'])
+
+    def call(self, client, timeout_s=PROCESS_TIMEOUT_S):
+        from std_srvs.srv import Trigger
+        future = client.call_async(Trigger.Request())
+        deadline = time.monotonic() + timeout_s
+        while not future.done():
+            if time.monotonic() > deadline:
+                raise TimeoutError(f'{client.srv_name}: no answer in {timeout_s} s')
+            time.sleep(0.01)
+        return future.result()
+
+    def stream(self, first, n, rate, pose_every):
+        """Publish inputs ``first .. first + n - 1`` at ``rate``; returns the poses sent."""
+        from umanip_ros.nodes import convert
+        twist = self.Twist()
+        poses = 0
+        period = 1.0 / rate
+        t0 = time.perf_counter()
+        for k in range(n):
+            target = t0 + k * period
+            left = target - time.perf_counter()
+            if left > 0:
+                time.sleep(left)
+            twist.linear.x = float(first + k)
+            self.twist_pub.publish(twist)
+            if k % pose_every == 0:
+                self.pose_pub.publish(convert.array_to_pose(
+                    [0.5, 0.0, 0.3, 1.0, 0.0, 0.0, 0.0], time.time_ns()))
+                poses += 1
+        return poses, time.perf_counter() - t0
+
+
+def cpu_seconds(pid):
+    """User + system CPU time of a process so far (Linux /proc)."""
+    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def wait_until(condition, what, timeout_s=PROCESS_TIMEOUT_S):
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            raise TimeoutError(f'timed out waiting for {what}')
+        time.sleep(0.02)
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    domain = args.domain_id if args.domain_id is not None else 1 + os.getpid() % 101
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ['ROS_DOMAIN_ID'] = str(domain)
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from umanip_ros.core import bagio
+
+    out = Path(tempfile.mkdtemp(prefix='umanip_bench_relay_'))
+    relay = subprocess.Popen(
+        [sys.executable, '-m', 'umanip_ros.nodes.teleop_relay', '--ros-args',
+         '-p', f'output_dir:={out}', '-p', f'session:={SESSION}', '-p', f'storage:={args.storage}',
+         '-p', 'max_linear:=1.0e12', '-p', 'dead_band:=0.0', '-p', 'input_timeout:=1.0',
+         '--log-level', 'warn'], env=os.environ.copy())
+    rclpy.init()
+    node = rclpy.create_node('benchmark_relay')
+    probe = Probe(node)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    try:
+        wait_until(lambda: probe.start.service_is_ready() and probe.stop.service_is_ready(),
+                   'the relay\'s services')
+        wait_until(lambda: probe.twist_pub.get_subscription_count() >= 2
+                   and probe.pose_pub.get_subscription_count() >= 1, 'the relay\'s subscriptions')
+        pose_every = max(1, int(round(args.rate / args.pose_rate)))
+        n_warm = int(args.warmup * args.rate)
+        # Warm-up inputs are numbered from 10**7 up and left out of the statistics.
+        probe.stream(10 ** 7, n_warm, args.rate, n_warm + 1)
+        reply = probe.call(probe.start)
+        assert reply.success, reply.message
+        n = int(args.duration * args.rate)
+        cpu_before = cpu_seconds(relay.pid), cpu_seconds(os.getpid())
+        poses, took = probe.stream(1, n, args.rate, pose_every)
+        relay_cpu = (cpu_seconds(relay.pid) - cpu_before[0]) / took
+        own_cpu = (cpu_seconds(os.getpid()) - cpu_before[1]) / took
+        try:
+            wait_until(lambda: n in probe.relayed, 'the last relayed input', timeout_s=5.0)
+        except TimeoutError:
+            pass  # counted as lost below
+        time.sleep(0.2)  # the last poses on their way
+        reply = probe.call(probe.stop)
+        assert reply.success, reply.message
+
+        sent = np.arange(1, n + 1)
+        both = [i for i in sent if i in probe.direct and i in probe.relayed]
+        latency_us = np.array([probe.relayed[i] - probe.direct[i] for i in both]) / 1e3
+        lost_commands = n - sum(1 for i in sent if i in probe.relayed)
+        streams = bagio.read_bag(out / SESSION / 'demo_000')
+        in_bag = set(np.rint(streams.commands[:, 0]).astype(np.int64).tolist())
+        missing = [int(i) for i in sent if int(i) not in in_bag]
+
+        print(f'teleop_relay benchmark: {n} inputs at {args.rate:g} Hz over {took:.2f} s '
+              f'(achieved {n / took:.0f} Hz), poses at {args.pose_rate:g} Hz, '
+              f'storage {args.storage}, ROS_DOMAIN_ID={domain}')
+        if len(latency_us):
+            print(f'added latency (relayed minus direct receive time, {len(latency_us)} inputs): '
+                  f'median {np.median(latency_us):.0f} us, p90 {np.percentile(latency_us, 90):.0f}'
+                  f' us, p99 {np.percentile(latency_us, 99):.0f} us, '
+                  f'max {latency_us.max():.0f} us')
+        print(f'CPU while streaming: relay {100 * relay_cpu:.0f} %, this benchmark '
+              f'{100 * own_cpu:.0f} % of one core ({os.cpu_count()} cores, load average '
+              f'{os.getloadavg()[0]:.1f})')
+        print(f'relayed commands lost on the way to the subscriber: {lost_commands}')
+        print(f'recording: {len(streams.commands)} commands in the bag ({n} inputs, the rest the '
+              f'100 Hz republish), inputs missing from the bag: {len(missing)}; poses sent '
+              f'{poses}, in the bag {len(streams.poses)}')
+        if missing:
+            print(f'missing inputs (first 20): {missing[:20]}')
+        ok = not missing and len(streams.poses) == poses
+        print('zero loss: ' + ('yes' if ok else 'NO'))
+        return 0 if ok else 1
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+        relay.send_signal(signal.SIGINT)
+        try:
+            relay.wait(PROCESS_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            relay.kill()
+        if args.keep:
+            print(f'bag kept in {out / SESSION}')
+        else:
+            shutil.rmtree(out, ignore_errors=True)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,138 @@
+"""``curator`` over real DDS: ``~/resolve_conflicts`` end to end on bags, busy, bad input."""
+
+import hashlib
+import json
+import py_compile
+
+import pytest
+import yaml
+from rclpy.parameter import Parameter
+from std_srvs.srv import Trigger
+
+from umanip_ros.core import paths
+from umanip_ros.core.config import CurationParams
+from umanip_ros.core.errors import ConfigError
+from umanip_ros.core.experiment import write_demonstration_bags
+from umanip_ros.core.policy import load_policy
+from umanip_ros.core.scenario import load_scenario
+from umanip_ros.core.teacher import generate_demonstrations
+from umanip_ros.nodes.curator import Curator
+
+SMALL = {'uncertainty_steps': 200, 'policy_steps': 200}
+
+
+@pytest.fixture(scope='module')
+def data_root(tmp_path_factory):
+    root = tmp_path_factory.mktemp('data')
+    scenario = load_scenario('one_obstacle')
+    write_demonstration_bags(generate_demonstrations(scenario, n=6, seed=3), scenario,
+                             root / 'session_1')
+    broken = root / 'broken' / 'demo_000'
+    broken.mkdir(parents=True)
+    (broken / 'metadata.yaml').write_text('rosbag2_bagfile_information: {version: 9}\n')
+    (broken / 'demo_000.mcap').write_bytes(b'\x89MCAP0\r\n' + b'\0' * 16)
+    return root
+
+
+def _hashes(folder):
+    return {p.relative_to(folder): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob('*')) if p.is_file()}
+
+
+@pytest.fixture
+def curator(ros_graph, data_root):
+    graph = ros_graph()
+    params = {'data_root': str(data_root), 'bag_path': 'session_1', **SMALL}
+    node = graph.add(Curator(context=graph.context, parameter_overrides=[
+        Parameter(k, value=v) for k, v in params.items()]))
+    probe = graph.probe('probe')
+    client = probe.create_client(Trigger, '/curator/resolve_conflicts')
+    graph.wait_for(client.service_is_ready, 10.0, 'the curator service')
+
+    def call_async():
+        return client.call_async(Trigger.Request())
+
+    def call(timeout=120.0):
+        future = call_async()
+        graph.wait_for(future.done, timeout, 'the curator to answer')
+        return future.result()
+
+    return graph, node, call, call_async
+
+
+def test_yaml_matches_declared_defaults(ros_graph, declared_defaults):
+    graph = ros_graph()
+    node = graph.add(Curator(context=graph.context))
+    text = (paths.config_dir() / 'curator.yaml').read_text()
+    assert yaml.safe_load(text) == {'curator': {'ros__parameters': declared_defaults(node)}}
+    assert {k: declared_defaults(node)[k] for k in CurationParams().to_dict()} == \
+        CurationParams().to_dict()
+
+
+def test_bad_configuration_stops_the_node_at_start(ros_graph, tmp_path):
+    graph = ros_graph()
+    with pytest.raises(ConfigError, match='data_root'):
+        Curator(context=graph.context, parameter_overrides=[
+            Parameter('data_root', value=str(tmp_path / 'missing'))])
+    with pytest.raises(ConfigError, match='tau'):
+        Curator(context=graph.context, parameter_overrides=[Parameter('tau', value=-1.0)])
+
+
+def test_resolve_conflicts_end_to_end_and_busy_meanwhile(curator, data_root):
+    graph, node, call, call_async = curator
+    before = _hashes(data_root / 'session_1')
+    first = call_async()
+    graph.wait_for(lambda: node.busy is not None, 10.0, 'the job to start')
+    busy = call(timeout=10.0)                      # answered at once while the job runs
+    assert not busy.success and busy.message.startswith('busy')
+    assert not first.done()
+    graph.wait_for(first.done, 120.0, 'the curation to finish')
+    reply = first.result()
+    assert reply.success, reply.message
+    result = json.loads(reply.message)
+    out = data_root / 'curated'
+    assert result['output_dir'].startswith(str(out / 'session_1_'))
+    assert result['demonstrations'] == 6
+    assert result['kept'] + result['removed'] == result['samples']
+    assert result['conflict_clusters'] == sum(c['conflict'] for c in result['clusters'])
+    assert sum(d['removed'] for d in result['removed_per_demonstration']) == result['removed']
+    assert {'read_s', 'resolve_s', 'train_policy_s', 'total_s'} <= set(result['durations'])
+    report = json.loads((data_root / result['outputs']['report']).read_text())
+    assert report['counts']['removed'] == result['removed']
+    assert report['parameters']['uncertainty_steps'] == SMALL['uncertainty_steps']
+    assert load_policy(result['policy']).predict([0.7, 0.0]).shape == (2,)
+    assert len(result['outputs']['bags']) == 6
+    assert _hashes(data_root / 'session_1') == before     # the input is only read
+    # A second run goes to a new folder.
+    again = json.loads(call().message)['output_dir']
+    assert again != result['output_dir']
+
+
+@pytest.mark.parametrize('name, value, reason', [
+    ('bag_path', 'nope', 'does not exist'),
+    ('bag_path', '/etc', 'outside data_root'),
+    ('bag_path', 'escape', 'outside data_root'),        # a symlink out of the root
+    ('bag_path', 'broken', 'cannot read the bag'),     # a damaged bag
+    ('bag_path', '', 'empty'),
+    ('output_dir', '/tmp', 'outside data_root'),
+    ('tau', -1.0, 'tau'),
+    ('variant', 'best', 'variant'),
+])
+def test_bad_input_fails_with_the_reason_and_the_node_stays_up(curator, data_root, name, value,
+                                                               reason):
+    graph, node, call, _ = curator
+    escape = data_root / 'escape'
+    if not escape.is_symlink():
+        escape.symlink_to('/usr')
+    assert node.set_parameters([Parameter(name, value=value)])[0].successful
+    reply = call(timeout=60.0)
+    assert not reply.success and reason in reply.message, reply.message
+    # Still answering, and nothing was written for the refused call.
+    assert node.busy is None
+    assert not call(timeout=60.0).success
+    assert not any((data_root / 'curated').glob('nope*'))
+
+
+def test_launch_file_compiles(tmp_path):
+    py_compile.compile(str(paths.share_dir() / 'launch' / 'curate.launch.py'),
+                       cfile=str(tmp_path / 'curate.pyc'), doraise=True)

@@ -1,0 +1,284 @@
+"""``teleop_relay`` over real DDS: rate, immediate relay, stale zeroing, recording, crash safety.
+
+In-process tests spin the relay with a probe node that plays the space mouse (``/spacenav/twist``,
+``/spacenav/joy``) and the pose publisher, and listens on ``/lbr/command/twist``.  The crash tests
+run the relay as its own process, record two demonstrations and start a third, then stop it with
+SIGINT, SIGTERM or SIGKILL and read what is on disk.
+"""
+
+import math
+import py_compile
+import signal
+import threading
+import time
+
+import numpy as np
+import pytest
+import yaml
+from geometry_msgs.msg import PoseStamped, Twist
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile
+from sensor_msgs.msg import Joy
+from std_srvs.srv import Trigger
+
+from umanip_ros.core import bagio, paths
+from umanip_ros.core.bag_schema import COMMAND_TOPIC, POSE_TOPIC
+from umanip_ros.core.errors import BagFormatError, ConfigError
+from umanip_ros.core.teleop import RECORDING_DIR
+from umanip_ros.nodes import convert
+from umanip_ros.nodes.teleop_relay import JOY_TOPIC, TeleopRelay, TWIST_TOPIC
+
+RELAY = 'umanip_ros.nodes.teleop_relay'
+SERVICES = ('start_demo', 'stop_demo', 'discard_demo')
+
+
+class Probe:
+    """The space mouse, the pose source and the robot, on one test node."""
+
+    def __init__(self, graph, name='probe'):
+        self.graph = graph
+        self.node = graph.probe(name)
+        reliable = QoSProfile(depth=100)
+        self.twist = self.node.create_publisher(Twist, TWIST_TOPIC, reliable)
+        self.joy = self.node.create_publisher(Joy, JOY_TOPIC, 10)
+        self.pose = self.node.create_publisher(PoseStamped, POSE_TOPIC, reliable)
+        self.clients = {s: self.node.create_client(Trigger, f'/teleop_relay/{s}')
+                        for s in SERVICES}
+        self._lock = threading.Lock()
+        self.commands = []  # (the relay's publish time in ns, (6,) array)
+        self.node.create_subscription(Twist, COMMAND_TOPIC, self._on_command, reliable)
+
+    def _on_command(self, msg, info):
+        with self._lock:
+            self.commands.append((info['source_timestamp'], convert.twist_to_array(msg)))
+
+    def received(self):
+        with self._lock:
+            return list(self.commands)
+
+    def wait_ready(self, timeout=30.0):
+        self.graph.wait_for(
+            lambda: all(c.service_is_ready() for c in self.clients.values())
+            and self.twist.get_subscription_count() > 0 and self.pose.get_subscription_count() > 0
+            and self.joy.get_subscription_count() > 0 and self.node.count_publishers(
+                COMMAND_TOPIC) > 0, timeout, 'the relay to be discovered')
+
+    def call(self, service, timeout=30.0):
+        future = self.clients[service].call_async(Trigger.Request())
+        self.graph.wait_for(future.done, timeout, f'an answer from ~/{service}')
+        return future.result()
+
+    def send_twist(self, vx, vy=0.0):
+        msg = Twist()
+        msg.linear.x, msg.linear.y = float(vx), float(vy)
+        self.twist.publish(msg)
+
+    def send_pose(self, x):
+        self.pose.publish(convert.array_to_pose([x, 0.0, 0.3, 1.0, 0.0, 0.0, 0.0],
+                                                time.time_ns()))
+
+    def press(self, *held_states):
+        """Publish a sequence of ``Joy.buttons`` states (a gesture ends with all released)."""
+        for buttons in held_states:
+            self.joy.publish(Joy(buttons=list(buttons)))
+            time.sleep(0.02)
+
+
+@pytest.fixture
+def relay_graph(ros_graph, tmp_path):
+    def make(**params):
+        graph = ros_graph()
+        values = {'output_dir': str(tmp_path), 'session': 's', **params}
+        relay = graph.add(TeleopRelay(context=graph.context, parameter_overrides=[
+            Parameter(k, value=v) for k, v in values.items()]))
+        probe = Probe(graph)
+        probe.wait_ready()
+        return graph, relay, probe
+    return make
+
+
+def test_yaml_matches_declared_defaults(ros_graph, declared_defaults, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # the default output_dir is relative to the working directory
+    graph = ros_graph()
+    node = graph.add(TeleopRelay(context=graph.context))
+    text = (paths.config_dir() / 'teleop_relay.yaml').read_text()
+    assert yaml.safe_load(text) == {'teleop_relay': {'ros__parameters': declared_defaults(node)}}
+    assert node.session.path == tmp_path / 'umanip_demos' / node.session.name
+
+
+@pytest.mark.parametrize('params, name', [({'rate_hz': 0.0}, 'rate_hz'),
+                                          ({'max_linear': -1.0}, 'max_linear'),
+                                          ({'axes': ['vx', 'spin']}, 'axes'),
+                                          ({'storage': 'csv'}, 'storage'),
+                                          ({'session': '../x'}, 'session')])
+def test_bad_configuration_raises_by_name(ros_graph, tmp_path, params, name):
+    graph = ros_graph()
+    overrides = [Parameter('output_dir', value=str(tmp_path)),
+                 *(Parameter(k, value=v) for k, v in params.items())]
+    with pytest.raises(ConfigError, match=name):
+        TeleopRelay(context=graph.context, parameter_overrides=overrides)
+
+
+def test_republishes_at_the_rate_and_zeroes_stale_input(relay_graph):
+    graph, relay, probe = relay_graph(input_timeout=0.3)
+    inputs = [0.05 + 0.005 * i for i in range(10)]
+    for v in inputs:
+        probe.send_twist(v)
+        time.sleep(0.02)
+    # Times are the relay's publish times (DDS source timestamps), so a slow test thread or a
+    # late delivery cannot shift them.
+    graph.wait_for(lambda: any(math.isclose(c[0], inputs[-1]) for _, c in probe.received()),
+                   5.0, 'the last input relayed')
+    t_last = min(t for t, c in probe.received() if math.isclose(c[0], inputs[-1]))
+    graph.wait_for(lambda: any(t > t_last + 8e8 for t, _ in probe.received()), 5.0,
+                   'commands 0.8 s after the last input')
+    commands = probe.received()
+    held = [c for t, c in commands if t_last + 2e7 < t < t_last + 2.5e8]
+    late = [c for t, c in commands if t > t_last + 4e8]
+    assert held and all(np.allclose(c, [inputs[-1], 0, 0, 0, 0, 0]) for c in held)
+    assert late and not any(c.any() for c in late)
+    # With no input the stream goes on at rate_hz (100 Hz).
+    stamps = np.array([t for t, _ in commands if t > t_last + 4e8])
+    assert len(stamps) >= 20
+    assert 0.007 < np.median(np.diff(stamps)) / 1e9 < 0.013
+
+
+def test_each_input_is_relayed_at_once_not_at_the_next_tick(relay_graph):
+    graph, relay, probe = relay_graph(rate_hz=1.0)   # a tick a second: far slower than inputs
+    sent = [0.01, 0.02, 0.03, 0.04, 0.05]
+    for v in sent:
+        probe.send_twist(v)
+        time.sleep(0.05)
+    graph.wait_for(lambda: {round(c[0], 6) for _, c in probe.received()} >= set(sent), 2.0,
+                   'every input relayed')
+    # The 1 Hz timer alone could have carried at most three of the five values by now.
+    assert relay.stats['inputs'] == 5 and relay.stats['published'] >= 5
+
+
+def _dedup(values):
+    return [v for i, v in enumerate(values) if i == 0 or v != values[i - 1]]
+
+
+def test_recording_holds_every_message_sent(relay_graph, tmp_path):
+    graph, relay, probe = relay_graph(input_timeout=1.0)
+    reply = probe.call('start_demo')
+    assert reply.success and 'demo_000' in reply.message
+    n = 60
+    inputs = [round(0.01 + 0.001 * i, 6) for i in range(n)]   # above the dead band
+    for i, v in enumerate(inputs):
+        probe.send_pose(0.5 + 0.001 * i)
+        probe.send_twist(v)
+        time.sleep(0.01)
+    graph.wait_for(lambda: relay.stats['inputs'] == n and relay.stats['poses'] == n, 10.0,
+                   'the relay to receive every message')
+    reply = probe.call('stop_demo')
+    assert reply.success and 'demo_000 recorded' in reply.message, reply.message
+    streams = bagio.read_bag(tmp_path / 's' / 'demo_000')
+    # Every pose sent, in order; every input relayed once and in order, the 100 Hz republish
+    # repeating the latest one in between.
+    np.testing.assert_allclose(streams.poses[:, 0], 0.5 + 0.001 * np.arange(n))
+    relayed = _dedup([round(v, 6) for v in streams.commands[:, 0].tolist()])
+    assert [v for v in relayed if v] == inputs
+    assert f'{len(streams.commands)} commands, {n} poses' in reply.message
+    assert len(bagio.read_dataset(tmp_path / 's')) > 0
+
+
+def test_buttons_start_stop_and_discard(relay_graph, tmp_path):
+    graph, relay, probe = relay_graph()
+    probe.press([1, 0], [0, 0])                     # start
+    graph.wait_for(lambda: relay.session.recording == 'demo_000', 5.0, 'a button start')
+    for i in range(10):
+        probe.send_pose(0.5)
+        probe.send_twist(0.02)
+        time.sleep(0.01)
+    graph.wait_for(lambda: relay.session.counts()[1] == 10, 5.0,
+                   'the poses')
+    probe.press([0, 1], [0, 0])                     # stop: the bag goes into the session
+    graph.wait_for(lambda: (tmp_path / 's' / 'demo_000' / 'metadata.yaml').is_file(), 10.0,
+                   'demo_000 on disk')
+    probe.press([1, 0], [0, 0])
+    graph.wait_for(lambda: relay.session.recording == 'demo_001', 5.0, 'the second start')
+    probe.press([1, 0], [1, 1], [0, 0])             # both: discard the one in progress
+    graph.wait_for(lambda: relay.session.recording is None, 5.0, 'the discard')
+    graph.wait_for(lambda: not (tmp_path / RECORDING_DIR / 's' / 'demo_001').exists(), 10.0,
+                   'the discarded bag to go')
+    assert [b.name for b in bagio.find_bags(tmp_path / 's')] == ['demo_000']
+
+
+def test_services_refuse_what_cannot_be_done_and_bad_input_is_survived(relay_graph, tmp_path):
+    graph, relay, probe = relay_graph()
+    assert not probe.call('stop_demo').success
+    reply = probe.call('discard_demo')
+    assert not reply.success and 'no demonstration' in reply.message
+    assert probe.call('start_demo').success
+    assert 'already recording' in probe.call('start_demo').message
+    probe.send_twist(float('nan'))
+    probe.send_pose(float('nan'))
+    probe.joy.publish(Joy(buttons=[]))           # motion-only Joy: no button information
+    graph.wait_for(lambda: relay.stats['bad_inputs'] == 1 and relay.stats['bad_poses'] == 1,
+                   5.0, 'the bad messages')
+    probe.send_pose(0.5)
+    probe.send_twist(0.03)
+    graph.wait_for(lambda: any(math.isclose(c[0], 0.03) for _, c in probe.received()), 5.0,
+                   'a good input relayed after the bad one')
+    reply = probe.call('discard_demo')
+    assert reply.success and 'demo_000 discarded' in reply.message
+    with pytest.raises(BagFormatError):
+        bagio.find_bags(tmp_path / 's')          # nothing was kept
+
+
+def test_launch_file_compiles(tmp_path):
+    py_compile.compile(str(paths.share_dir() / 'launch' / 'teleop.launch.py'),
+                       cfile=str(tmp_path / 'teleop.pyc'), doraise=True)
+
+
+# ------------------------------------------------------------------------------------------------
+# Crash safety: the relay in its own process
+
+
+def _record_demo(probe, n=15):
+    reply = probe.call('start_demo')
+    assert reply.success, reply.message
+    for i in range(n):
+        probe.send_pose(0.5 + 0.001 * i)
+        probe.send_twist(0.02)
+        time.sleep(0.01)
+    return reply
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM, signal.SIGKILL],
+                         ids=['SIGINT', 'SIGTERM', 'SIGKILL'])
+def test_a_stop_by_signal_keeps_every_completed_demonstration(ros_graph, node_processes,
+                                                              tmp_path, sig):
+    out = tmp_path / 'demos'
+    proc = node_processes(RELAY, {'output_dir': str(out), 'session': 'crash'})
+    graph = ros_graph()
+    probe = Probe(graph)
+    probe.wait_ready(timeout=60.0)
+    for _ in range(2):
+        _record_demo(probe)
+        reply = probe.call('stop_demo')
+        assert reply.success and 'recorded' in reply.message, reply.message
+    _record_demo(probe)
+    partial = out / RECORDING_DIR / 'crash' / 'demo_002'
+    graph.wait_for(lambda: any(partial.glob('*.mcap')), 10.0, 'the third bag to be open')
+    time.sleep(0.2)  # the third demonstration's messages reach the relay
+    proc.send_signal(sig)
+    code = proc.wait(timeout=30)
+    session = out / 'crash'
+    if sig == signal.SIGKILL:
+        assert code == -signal.SIGKILL
+        # Only the demonstration in progress is lost; it stays in the recording folder.
+        assert [b.name for b in bagio.find_bags(session)] == ['demo_000', 'demo_001']
+        assert (partial.is_dir() and not (partial / 'metadata.yaml').exists())
+    else:
+        assert code == 0, proc.read_log()
+        # The open bag was closed with its metadata and joined the session.
+        assert [b.name for b in bagio.find_bags(session)] == ['demo_000', 'demo_001',
+                                                              'demo_002']
+        assert not partial.exists()
+        assert len(bagio.read_bag(session / 'demo_002').poses) > 0
+    dataset = bagio.read_dataset(session)
+    assert dataset.n_episodes == len(bagio.find_bags(session))
+    for bag in bagio.find_bags(session)[:2]:
+        assert len(bagio.read_bag(bag).poses) == 15

@@ -1,0 +1,195 @@
+"""Command safety shared by the teleop relay and the policy node: speed clamp and watchdog.
+
+Every velocity command that leaves a node of this package goes through :func:`clamp_twist`, which
+limits the norm of the linear part to ``max_linear`` (m/s) and of the angular part to
+``max_angular`` (rad/s), keeping the direction, so a clamped demonstration still points where the
+teacher pointed.  A :class:`Watchdog` says whether the input that a command is built from is
+still fresh; a stale input means a zero command.  :class:`PolicyController` is the whole logic of
+the policy node without ROS: pose in, clamped twist out, zero on a stale, missing or non-finite
+pose.  Times are integer nanoseconds of whatever clock the caller uses (the node's ROS clock, so
+``use_sim_time`` works).
+"""
+
+import math
+
+import numpy as np
+
+from umanip_ros.core.bag_schema import (
+    DEFAULT_ACTION, DEFAULT_STATE, field_columns, POSE_FIELDS, POSE_FRAME, TWIST_FIELDS)
+from umanip_ros.core.errors import ConfigError, DataError
+
+ZERO_TWIST = np.zeros(6)
+
+
+def check_positive(value, name):
+    """``value`` as a float, or a :class:`ConfigError` naming the parameter ``name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) \
+            or not math.isfinite(value) or value <= 0:
+        raise ConfigError(f'parameter {name!r} must be a positive number, got {value!r}')
+    return float(value)
+
+
+def check_non_negative(value, name):
+    """``value`` as a float >= 0, or a :class:`ConfigError` naming the parameter ``name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) \
+            or not math.isfinite(value) or value < 0:
+        raise ConfigError(f'parameter {name!r} must be a number >= 0, got {value!r}')
+    return float(value)
+
+
+def clamp_twist(twist6, max_linear, max_angular):
+    """Limit the linear and the angular speed of a twist, keeping each direction.
+
+    Parameters
+    ----------
+    twist6 : (6,) array_like
+        ``vx vy vz wx wy wz``, finite.
+    max_linear, max_angular : float
+        Largest norm of ``(vx, vy, vz)`` in m/s and of ``(wx, wy, wz)`` in rad/s.
+
+    Returns
+    -------
+    (6,) ndarray
+        A new array; the input is left alone.
+    """
+    v = np.array(twist6, dtype=np.float64).reshape(6)
+    for part, limit in ((v[:3], max_linear), (v[3:], max_angular)):
+        norm = math.sqrt(float(np.dot(part, part)))
+        if norm > limit:
+            part *= limit / norm
+    return v
+
+
+class Watchdog:
+    """Whether the last input is recent enough to act on.
+
+    Parameters
+    ----------
+    timeout_s : float
+        An input older than this is stale.
+
+    Notes
+    -----
+    A clock that runs backwards (a simulation restarted, ``use_sim_time`` with a looped bag)
+    makes the last input look as if it came from the future; that counts as stale too, so the
+    output stays zero until the next input arrives.
+    """
+
+    def __init__(self, timeout_s):
+        self.timeout_s = check_positive(timeout_s, 'timeout')
+        self._timeout_ns = int(round(self.timeout_s * 1e9))
+        self.last_ns = None
+
+    def feed(self, t_ns):
+        """Note an input received at ``t_ns``."""
+        self.last_ns = int(t_ns)
+
+    def reset(self):
+        """Forget the last input: stale until the next :meth:`feed`."""
+        self.last_ns = None
+
+    def fresh(self, now_ns):
+        """True while the last input is at most ``timeout_s`` old at ``now_ns``."""
+        if self.last_ns is None:
+            return False
+        age = int(now_ns) - self.last_ns
+        return 0 <= age <= self._timeout_ns
+
+
+class PolicyController:
+    """The policy node's logic: the latest pose becomes a clamped twist command.
+
+    The policy's ``state_names_`` pick the state out of the pose (``POSE_FIELDS``) and its
+    ``action_names_`` say which twist fields its action sets (``TWIST_FIELDS``); the other twist
+    fields are zero.  A policy saved without names is read as the bag schema's default state
+    ``(x, y)`` and action ``(vx, vy)`` when its dimensions fit them.
+
+    Parameters
+    ----------
+    policy : object
+        Anything with ``predict(state) -> action`` and ``state_names_`` / ``action_names_`` /
+        ``n_features_in_`` / ``n_actions_`` (``umanip_ros.core.policy.load_policy``).
+    max_linear, max_angular : float
+        Speed limits of :func:`clamp_twist`.
+    pose_timeout_s : float
+        A pose older than this gives a zero command.
+    pose_frame : str or None
+        Expected ``frame_id`` of the poses; None accepts any.
+    """
+
+    def __init__(self, policy, max_linear, max_angular, pose_timeout_s, pose_frame=POSE_FRAME):
+        self.policy = policy
+        self.max_linear = check_positive(max_linear, 'max_linear')
+        self.max_angular = check_positive(max_angular, 'max_angular')
+        self.watchdog = Watchdog(check_positive(pose_timeout_s, 'pose_timeout'))
+        self.pose_frame = pose_frame
+        self.state_names, self._state_cols = field_columns(
+            _names(policy, 'state_names_', 'n_features_in_', DEFAULT_STATE), POSE_FIELDS,
+            'the policy\'s state_names')
+        self.action_names, self._action_cols = field_columns(
+            _names(policy, 'action_names_', 'n_actions_', DEFAULT_ACTION), TWIST_FIELDS,
+            'the policy\'s action_names')
+        self._state = None
+
+    def pose(self, t_ns, pose7, frame_id=POSE_FRAME):
+        """Take a pose received at ``t_ns``.
+
+        Returns
+        -------
+        str or None
+            Why the pose was refused (non-finite values, another frame), or None.  A refused
+            pose also drops the previous one, so the next command is zero.
+        """
+        p = np.asarray(pose7, dtype=np.float64).reshape(-1)
+        problem = None
+        if p.shape != (7,):
+            problem = f'expected 7 pose values, got {p.shape}'
+        elif self.pose_frame is not None and frame_id != self.pose_frame:
+            problem = f'frame_id is {frame_id!r}; expected {self.pose_frame!r}'
+        elif not np.all(np.isfinite(p[self._state_cols])):
+            problem = f'state {dict(zip(self.state_names, p[self._state_cols].tolist()))} ' \
+                      'is not finite'
+        if problem is not None:
+            self._state = None
+            self.watchdog.reset()
+            return problem
+        self._state = p[self._state_cols]
+        self.watchdog.feed(t_ns)
+        return None
+
+    def command(self, now_ns):
+        """The command to send at ``now_ns`` and why.
+
+        Returns
+        -------
+        twist6 : (6,) ndarray
+        status : str
+            ``'ok'``, ``'clamped'``, ``'no pose'`` (none yet, or the last one was refused),
+            ``'stale'`` or ``'bad action'`` (the policy gave a non-finite action); every status
+            but the first two comes with a zero twist.
+        """
+        if self._state is None:
+            return ZERO_TWIST.copy(), 'no pose'
+        if not self.watchdog.fresh(now_ns):
+            return ZERO_TWIST.copy(), 'stale'
+        try:
+            action = np.asarray(self.policy.predict(self._state), dtype=np.float64).reshape(-1)
+        except DataError:
+            return ZERO_TWIST.copy(), 'bad action'
+        if action.shape != (len(self._action_cols),) or not np.all(np.isfinite(action)):
+            return ZERO_TWIST.copy(), 'bad action'
+        twist = np.zeros(6)
+        twist[self._action_cols] = action
+        clamped = clamp_twist(twist, self.max_linear, self.max_angular)
+        return clamped, 'clamped' if not np.array_equal(clamped, twist) else 'ok'
+
+
+def _names(policy, attr, size_attr, default):
+    names = getattr(policy, attr, None)
+    if names is not None:
+        return tuple(names)
+    size = getattr(policy, size_attr, None)
+    if size == len(default):
+        return default
+    raise ConfigError(f'the policy saves no {attr.rstrip("_")} and has {size} columns; expected '
+                      f'names out of the bag schema (e.g. {default}) in its config.json')

@@ -1,0 +1,264 @@
+"""``teleop_relay``: the space mouse drives the robot, and demonstrations are recorded.
+
+Every ``/spacenav/twist`` is shaped (dead band, axes, scale, speed clamp:
+:class:`umanip_ros.core.teleop.CommandShaper`) and published on ``/lbr/command/twist`` at once;
+a timer republishes the latest command at ``rate_hz`` (100 Hz) for the robot's controller, which
+expects a steady stream, and sends zero once no input has come for ``input_timeout`` s or after
+an input that is not finite.  While a demonstration is recorded, every published command and
+every ``/lbr/state/pose`` goes into its bag (:class:`umanip_ros.core.teleop.RecordingSession`):
+``<output_dir>/<session>/demo_NNN``.  The space mouse's buttons start, stop and discard
+demonstrations (``umanip_ros.core.spacenav.ButtonGestures``), and so do the services
+``~/start_demo``, ``~/stop_demo`` and ``~/discard_demo`` (std_srvs/Trigger).
+
+Threads: the relay's callbacks (input, timer, poses, buttons) share one mutually exclusive
+callback group and never touch the disk: they queue messages for the session's writer thread.
+The services run in a group of their own, and ``~/stop_demo`` / ``~/discard_demo`` answer once
+the writer has closed (or deleted) the bag, so a script can read the bag right after; they are
+coroutines that wait without holding the executor, so the relay goes on meanwhile, also under
+the single-threaded executor of ``rclpy.spin`` (measured: rclpy's multi-threaded executor cannot
+keep up with 1 kHz input).  On SIGINT / SIGTERM the demonstration in progress is closed as a
+complete bag; after ``kill -9`` only it is lost.
+"""
+
+import sys
+import time
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseStamped, Twist
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
+from sensor_msgs.msg import Joy
+from std_srvs.srv import Trigger
+
+from umanip_ros.core.bag_schema import (
+    COMMAND_TOPIC, DEFAULT_STORAGE, POSE_FRAME, POSE_TOPIC, TWIST_FIELDS)
+from umanip_ros.core.control import check_positive
+from umanip_ros.core.errors import DataError, UmanipError
+from umanip_ros.core.spacenav import ButtonGestures
+from umanip_ros.core.teleop import CommandHold, CommandShaper, RecordingSession
+from umanip_ros.nodes import convert
+
+NODE_NAME = 'teleop_relay'
+TWIST_TOPIC = '/spacenav/twist'
+JOY_TOPIC = '/spacenav/joy'
+WARN_THROTTLE_S = 5.0
+# The writer closes a bag in milliseconds; this only bounds a service call on a dead disk.
+CLOSE_TIMEOUT_S = 30.0
+
+#: The robot's command: reliable, only the newest matters (the FRI driver subscribes depth 1).
+COMMAND_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+#: The input: reliable, and deep enough (1 s at 1 kHz) that an executor held up by a busy
+#: machine catches up instead of dropping commands that would then be missing from the bag.
+INPUT_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+#: Poses are a sensor stream (best effort), with a queue deep for the same reason (1 s).
+POSE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT,
+                      history=HistoryPolicy.KEEP_LAST)
+#: GIL switch interval of the relay process (Python's default is 5 ms): when the writer thread
+#: holds the GIL, a new input waits at most this long for the relay's thread.
+SWITCH_INTERVAL_S = 0.0005
+
+DEFAULTS = {
+    'rate_hz': 100.0,
+    'input_timeout': 0.1,
+    'linear_scale': 1.0,
+    'angular_scale': 1.0,
+    'dead_band': 0.005,
+    'max_linear': 0.1,
+    'max_angular': 0.1,
+    'axes': list(TWIST_FIELDS),
+    'output_dir': 'umanip_demos',
+    'session': '',
+    'storage': DEFAULT_STORAGE,
+}
+
+DESCRIPTIONS = {
+    'rate_hz': 'republish rate of /lbr/command/twist (Hz)',
+    'input_timeout': 's without /spacenav/twist after which the command is zero',
+    'linear_scale': 'm/s of command per unit of /spacenav/twist linear',
+    'angular_scale': 'rad/s of command per unit of /spacenav/twist angular',
+    'dead_band': 'input components below this magnitude count as zero (input units)',
+    'max_linear': 'largest linear speed (norm) of the command, m/s',
+    'max_angular': 'largest angular speed (norm) of the command, rad/s',
+    'axes': 'twist fields passed on (vx vy vz wx wy wz); the others are zero',
+    'output_dir': 'folder of the recording sessions (relative: to the working directory)',
+    'session': 'session folder name; empty: session_<YYYYmmdd_HHMMSS>',
+    'storage': 'bag storage: mcap or sqlite3',
+}
+
+
+class _NextRound:
+    """Awaiting this suspends an rclpy task until the executor's next round of callbacks."""
+
+    def __await__(self):
+        yield
+
+
+class TeleopRelay(Node):
+    """The ``teleop_relay`` node; ``kwargs`` go to :class:`rclpy.node.Node` (context, ...)."""
+
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        p = {name: self.declare_parameter(
+            name, default, ParameterDescriptor(description=DESCRIPTIONS[name], read_only=True)
+        ).value for name, default in DEFAULTS.items()}
+        self._period_s = 1.0 / check_positive(p['rate_hz'], 'rate_hz')
+        self._shaper = CommandShaper(p['linear_scale'], p['angular_scale'], p['dead_band'],
+                                     p['max_linear'], p['max_angular'], p['axes'])
+        self._hold = CommandHold(p['input_timeout'])
+        self._session = RecordingSession(p['output_dir'], p['session'], p['storage'],
+                                         log=self._log_line)
+        self._gestures = ButtonGestures()
+        self._was_fresh = False
+        #: Counters for tests and the benchmark (read them, do not write them).
+        self.stats = {'inputs': 0, 'bad_inputs': 0, 'published': 0, 'poses': 0, 'bad_poses': 0}
+
+        relay = MutuallyExclusiveCallbackGroup()
+        services = MutuallyExclusiveCallbackGroup()
+        self._pub = self.create_publisher(Twist, COMMAND_TOPIC, COMMAND_QOS, callback_group=relay)
+        self.create_subscription(Twist, TWIST_TOPIC, self._on_twist, INPUT_QOS,
+                                 callback_group=relay)
+        self.create_subscription(PoseStamped, POSE_TOPIC, self._on_pose, POSE_QOS,
+                                 callback_group=relay)
+        self.create_subscription(Joy, JOY_TOPIC, self._on_joy, 10, callback_group=relay)
+        self.create_timer(self._period_s, self._on_timer, callback_group=relay)
+        for name, request in (('start_demo', self._session.start),
+                              ('stop_demo', self._session.stop),
+                              ('discard_demo', self._session.discard)):
+            self.create_service(Trigger, f'~/{name}', self._service(name, request),
+                                callback_group=services)
+        self.get_logger().info(
+            f'relaying {TWIST_TOPIC} to {COMMAND_TOPIC} at {p["rate_hz"]:g} Hz; recording '
+            f'session {self._session.path}')
+
+    @property
+    def session(self):
+        """The :class:`RecordingSession` (for tests and tools)."""
+        return self._session
+
+    # -- the relay ----------------------------------------------------------------------------
+
+    def _now_ns(self):
+        return self.get_clock().now().nanoseconds
+
+    def _send(self, command, t_ns):
+        self._pub.publish(convert.array_to_twist(command))
+        self.stats['published'] += 1
+        self._session.record_command(t_ns, command)
+
+    def _on_twist(self, msg):
+        t_ns = self._now_ns()
+        self.stats['inputs'] += 1
+        try:
+            command = self._shaper.shape(convert.twist_to_array(msg))
+        except DataError as err:
+            self.stats['bad_inputs'] += 1
+            self._hold.clear()
+            self.get_logger().warning(f'{TWIST_TOPIC}: {err}; sending zero '
+                                      f'({self.stats["bad_inputs"]} bad inputs so far)',
+                                      throttle_duration_sec=WARN_THROTTLE_S)
+            self._send(np.zeros(6), t_ns)
+            return
+        self._hold.update(t_ns, command)
+        self._was_fresh = True
+        self._send(command, t_ns)
+
+    def _on_timer(self):
+        t_ns = self._now_ns()
+        command, fresh = self._hold.current(t_ns)
+        if self._was_fresh and not fresh:
+            self.get_logger().info(f'no {TWIST_TOPIC} for {self._hold.watchdog.timeout_s:g} s: '
+                                   'sending zero')
+        self._was_fresh = fresh
+        self._send(command, t_ns)
+
+    def _on_pose(self, msg):
+        if self._session.recording is None:
+            return
+        t_ns = self._now_ns()
+        pose = convert.pose_to_array(msg)
+        if not np.isfinite(pose).all() or msg.header.frame_id != POSE_FRAME:
+            self.stats['bad_poses'] += 1
+            self.get_logger().warning(
+                f'{POSE_TOPIC}: not recording a pose with frame_id {msg.header.frame_id!r} '
+                f'(expected {POSE_FRAME!r}) and values {pose.tolist()} (expected finite) '
+                f'({self.stats["bad_poses"]} so far)', throttle_duration_sec=WARN_THROTTLE_S)
+            return
+        self.stats['poses'] += 1
+        self._session.record_pose(t_ns, serialize_message(msg))
+
+    def _on_joy(self, msg):
+        gesture = self._gestures.update(msg.buttons)
+        if gesture is not None:
+            outcome = self._session.apply(gesture)
+            self._log_line('info' if outcome.ok else 'warn', f'button {gesture}: '
+                                                             f'{outcome.message}')
+
+    # -- services ---------------------------------------------------------------------------
+
+    def _service(self, name, request):
+        async def callback(_request, response):
+            outcome = request()
+            response.success, response.message = outcome.ok, outcome.message
+            if outcome.ok and outcome.done is not None:
+                # Answer once the writer thread has finished the bag, without blocking the
+                # executor: each _NextRound gives it back until the next round of callbacks.
+                deadline = time.monotonic() + CLOSE_TIMEOUT_S
+                while not outcome.done.done() and time.monotonic() < deadline:
+                    await _NextRound()
+                try:
+                    response.message = str(outcome.done.result(timeout=0))
+                except (UmanipError, OSError, TimeoutError) as err:
+                    response.success, response.message = False, f'{outcome.message}; {err}'
+            if not response.success:
+                self._log_line('warn', f'~/{name}: {response.message}')
+            elif outcome.done is None:
+                # A finished stop or discard is logged by the writer thread already.
+                self._log_line('info', f'~/{name}: {response.message}')
+            return response
+        return callback
+
+    def _log_line(self, level, line):
+        # One call per severity: rclpy refuses a call site whose severity changes.
+        logger = self.get_logger()
+        if level == 'error':
+            logger.error(line)
+        elif level == 'warn':
+            logger.warning(line)
+        else:
+            logger.info(line)
+
+    def destroy_node(self):
+        """Close the demonstration in progress (a complete bag) before the node goes."""
+        outcome = self._session.close()
+        if outcome is not None:
+            self._log_line('info', f'shutting down: {outcome.message}')
+        super().destroy_node()
+
+
+def main(args=None):
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
+    rclpy.init(args=args)
+    try:
+        node = TeleopRelay()
+    except (UmanipError, ParameterException) as err:
+        rclpy.logging.get_logger(NODE_NAME).fatal(f'bad configuration: {err}')
+        rclpy.try_shutdown()
+        return 1
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
