@@ -29,17 +29,16 @@ import threading
 import time
 import traceback
 
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
 from umanip_ros.core.config import CurationParams
 from umanip_ros.core.errors import ConfigError, UmanipError
 from umanip_ros.core.pipeline import curate
+from umanip_ros.nodes.run import run_node
 
 NODE_NAME = 'curator'
 DEFAULT_OUTPUT = 'curated'
@@ -203,26 +202,18 @@ def response_summary(summary, bag, out):
     }
 
 
-def main(args=None):
-    rclpy.init(args=args)
-    try:
-        node = Curator()
-    except (UmanipError, ParameterException) as err:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f'bad configuration: {err}')
-        rclpy.try_shutdown()
-        return 1
+def _spin_threads(node):
     # One thread waits in the service for a job; the others answer meanwhile.
     executor = MultiThreadedExecutor(num_threads=4)
     executor.add_node(node)
     try:
         executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
     finally:
         executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+
+
+def main(args=None):
+    return run_node(Curator, NODE_NAME, args, spin=_spin_threads)
 
 
 if __name__ == '__main__':

@@ -11,11 +11,8 @@ lacks one of ``joint_names``, holds NaN / inf, or whose arrays disagree in lengt
 import sys
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
@@ -23,6 +20,7 @@ from sensor_msgs.msg import JointState
 from umanip_ros.core import iiwa7
 from umanip_ros.core.errors import ConfigError, DataError, UmanipError
 from umanip_ros.nodes import convert
+from umanip_ros.nodes.run import run_node
 
 NODE_NAME = 'ee_pose'
 JOINT_STATE_TOPIC = '/lbr/joint_states'
@@ -76,21 +74,7 @@ class EndEffectorPublisher(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    try:
-        node = EndEffectorPublisher()
-    except (UmanipError, ParameterException) as err:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f'bad configuration: {err}')
-        rclpy.try_shutdown()
-        return 1
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(EndEffectorPublisher, NODE_NAME, args)
 
 
 if __name__ == '__main__':

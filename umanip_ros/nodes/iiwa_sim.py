@@ -22,12 +22,10 @@ import threading
 import time
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rclpy.exceptions import ParameterException, ParameterUninitializedException
-from rclpy.executors import ExternalShutdownException
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -41,6 +39,7 @@ from umanip_ros.core.errors import ConfigError, UmanipError
 from umanip_ros.core.scenario import load_scenario
 from umanip_ros.core.sim import IiwaSim
 from umanip_ros.nodes import convert
+from umanip_ros.nodes.run import run_node
 
 NODE_NAME = 'iiwa_sim'
 COMMAND_TOPIC = '/lbr/command/twist'
@@ -251,21 +250,7 @@ class IiwaSimulator(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    try:
-        node = IiwaSimulator()
-    except (UmanipError, ParameterException) as err:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f'bad configuration: {err}')
-        rclpy.try_shutdown()
-        return 1
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(IiwaSimulator, NODE_NAME, args)
 
 
 if __name__ == '__main__':

@@ -18,11 +18,8 @@ bad model stops the node at start with a clear error and exit code 1.
 import os
 import sys
 
-import rclpy
 from geometry_msgs.msg import PoseStamped, Twist
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -30,9 +27,10 @@ from std_srvs.srv import SetBool
 
 from umanip_ros.core.bag_schema import COMMAND_TOPIC, POSE_TOPIC
 from umanip_ros.core.control import check_positive, PolicyController, ZERO_TWIST
-from umanip_ros.core.errors import ConfigError, UmanipError
+from umanip_ros.core.errors import ConfigError
 from umanip_ros.core.policy import load_policy
 from umanip_ros.nodes import convert
+from umanip_ros.nodes.run import run_node
 
 NODE_NAME = 'policy'
 WARN_THROTTLE_S = 5.0
@@ -159,21 +157,7 @@ class PolicyRunner(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    try:
-        node = PolicyRunner()
-    except (UmanipError, ParameterException) as err:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f'cannot start: {err}')
-        rclpy.try_shutdown()
-        return 1
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(PolicyRunner, NODE_NAME, args)
 
 
 if __name__ == '__main__':

@@ -28,8 +28,6 @@ import time
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -38,6 +36,7 @@ from rclpy.task import Future
 from umanip_ros.core.control import check_non_negative
 from umanip_ros.core.errors import ConfigError, UmanipError
 from umanip_ros.core.replay import BagPlayback, Pacer, Playback
+from umanip_ros.nodes.run import run_node
 
 NODE_NAME = 'replay'
 REPLAY_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -151,22 +150,12 @@ class BagReplayer(Node):
         super().destroy_node()
 
 
+def _until_done(node):
+    rclpy.spin_until_future_complete(node, node.done)
+
+
 def main(args=None):
-    rclpy.init(args=args)
-    try:
-        node = BagReplayer()
-    except (UmanipError, ParameterException) as err:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f'cannot start: {err}')
-        rclpy.try_shutdown()
-        return 1
-    try:
-        rclpy.spin_until_future_complete(node, node.done)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(BagReplayer, NODE_NAME, args, spin=_until_done)
 
 
 if __name__ == '__main__':

@@ -20,12 +20,9 @@ import json
 import sys
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import PoseStamped, Twist
 from rcl_interfaces.msg import ParameterDescriptor
 from rcl_interfaces.srv import SetParameters
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
@@ -34,11 +31,12 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from umanip_ros.core import operator as op
-from umanip_ros.core.errors import ConfigError, UmanipError
+from umanip_ros.core.errors import ConfigError
 from umanip_ros.core.scenario import load_scenario
 from umanip_ros.core.spacenav import SpaceMouse
 from umanip_ros.core.teacher import ScriptedTeacher
 from umanip_ros.nodes import convert
+from umanip_ros.nodes.run import run_node
 
 NODE_NAME = 'scripted_teacher'
 TWIST_TOPIC = '/spacenav/twist'
@@ -284,21 +282,7 @@ class ScriptedTeacherNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    try:
-        node = ScriptedTeacherNode()
-    except (UmanipError, ParameterException) as err:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f'bad configuration: {err}')
-        rclpy.try_shutdown()
-        return 1
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(ScriptedTeacherNode, NODE_NAME, args)
 
 
 if __name__ == '__main__':

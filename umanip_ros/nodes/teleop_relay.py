@@ -24,12 +24,9 @@ import sys
 import time
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import PoseStamped, Twist
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
@@ -43,6 +40,7 @@ from umanip_ros.core.errors import DataError, UmanipError
 from umanip_ros.core.spacenav import ButtonGestures
 from umanip_ros.core.teleop import CommandHold, CommandShaper, RecordingSession
 from umanip_ros.nodes import convert
+from umanip_ros.nodes.run import run_node
 
 NODE_NAME = 'teleop_relay'
 TWIST_TOPIC = '/spacenav/twist'
@@ -243,21 +241,7 @@ class TeleopRelay(Node):
 
 def main(args=None):
     sys.setswitchinterval(SWITCH_INTERVAL_S)
-    rclpy.init(args=args)
-    try:
-        node = TeleopRelay()
-    except (UmanipError, ParameterException) as err:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f'bad configuration: {err}')
-        rclpy.try_shutdown()
-        return 1
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(TeleopRelay, NODE_NAME, args)
 
 
 if __name__ == '__main__':
