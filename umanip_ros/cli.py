@@ -90,18 +90,31 @@ def cmd_scenarios(_args):
 
 
 def cmd_demo(args):
+    if args.offline:
+        return cmd_demo_offline(args)
+    from umanip_ros import demo
+    from umanip_ros.core.scenario import load_scenario
+    scenarios = [load_scenario(s) for s in (args.scenario or demo.DEFAULT_SCENARIOS)]
+    out = demo.prepare_out(args.out, args.force)
+    results = demo.run(scenarios, out, n_demos=args.demos, n_trials=args.trials,
+                       params=_params(args), processes=args.processes,
+                       domain_id=args.domain_id, record_rtf=args.record_rtf,
+                       eval_rtf=args.eval_rtf, log=log, progress=ProgressPrinter())
+    log('')
+    log(demo.format_table(results))
+    log('')
+    log(f'results: {out / "results.json"} (plots under {out}/<scenario>/), '
+        f'{results["duration_s"]:.0f} s')
+    return 0
+
+
+def cmd_demo_offline(args):
     from umanip_ros.core.experiment import format_table, run_scenario
     from umanip_ros.core.report import write_json
     from umanip_ros.core.scenario import load_scenario
+    from umanip_ros.demo import prepare_out
     scenarios = [load_scenario(s) for s in (args.scenario or ['one_obstacle', 'two_obstacles'])]
-    out = Path(args.out).resolve()
-    if out.exists() and any(out.iterdir()):
-        if not args.force:
-            raise UmanipError(f'output folder {out} exists and is not empty; '
-                              'pass --force to replace it')
-        import shutil
-        shutil.rmtree(out)
-    out.mkdir(parents=True)
+    out = prepare_out(args.out, args.force)
     params = _params(args)
     results = {'mode': 'offline point mass', 'parameters': params.to_dict(), 'scenarios': {}}
     t0 = time.monotonic()
@@ -157,6 +170,21 @@ def build_parser():
     p.add_argument('--demos', type=int, help="demonstrations per scenario (scenario's default)")
     p.add_argument('--trials', type=int, help="evaluation trials (scenario's default, 20)")
     p.add_argument('--force', action='store_true', help='replace an existing output folder')
+    p.add_argument('--offline', action='store_true',
+                   help='the point-mass version without ROS (seconds instead of minutes)')
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument('--processes', dest='processes', action='store_true', default=True,
+                      help='run every node in a process of its own (default)')
+    mode.add_argument('--embedded', dest='processes', action='store_false',
+                      help='run every node in this process on one MultiThreadedExecutor '
+                           '(slower on 2 cores, see docs/demo.md)')
+    p.add_argument('--domain-id', type=int,
+                   help='ROS_DOMAIN_ID of the demo and its nodes (default: a random free one)')
+    p.add_argument('--record-rtf', type=float, default=4.0,
+                   help='sim time / wall time while the teacher demonstrates (default 4)')
+    p.add_argument('--eval-rtf', type=float, default=0.0,
+                   help='sim time / wall time of the trials; 0: as fast as the machine can '
+                        '(default)')
     curation_options(p)
     p.set_defaults(func=cmd_demo)
     return parser

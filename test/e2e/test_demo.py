@@ -1,0 +1,100 @@
+"""End to end: ``umanip demo``, shortened, over real DDS, in child processes and in one.
+
+One scenario, three demonstrations recorded through the relay, the curator's service, three
+policies driven by the policy node for two trials each.  Checks what the demo promises: a line
+per demonstration and per trial, the table, ``results.json`` of the documented shape whose
+counts add up, the bags, the curation report's plots and the trials' plot.  Also, fast: the
+demo's parameter quoting for child processes and its DDS environment.
+"""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from umanip_ros import demo
+from umanip_ros.core.errors import ConfigError
+from umanip_ros.core.scenario import load_scenario
+
+SCENARIO = 'one_obstacle'
+DEMOS = 3
+TRIALS = 2
+POLICIES = ('raw', 'curated', 'mdn')
+
+
+def test_parameters_survive_the_command_line():
+    # YAML would read a bare y as true, and 1.0 as a double where a string is meant.
+    assert demo._ros_value(['x', 'y']) == '["x", "y"]'
+    assert demo._ros_value('1.0') == '"1.0"' and demo._ros_value('') == '""'
+    assert demo._ros_value(True) == 'true' and demo._ros_value(0.4) == '0.4'
+    assert demo._ros_value(3) == '3'
+
+
+def test_the_demo_sets_its_own_domain(monkeypatch):
+    monkeypatch.setenv('ROS_DOMAIN_ID', '0')
+    monkeypatch.delenv('ROS_AUTOMATIC_DISCOVERY_RANGE', raising=False)
+    assert demo.set_ros_environment(42) == 42
+    assert os.environ['ROS_DOMAIN_ID'] == '42'
+    assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+    assert demo.set_ros_environment() in demo.DOMAIN_IDS
+    with pytest.raises(ConfigError, match='--domain-id'):
+        demo.set_ros_environment(300)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('mode', ['--processes', '--embedded'])
+def test_shortened_demo(tmp_path, mode):
+    out = tmp_path / 'demo'
+    env = os.environ.copy()
+    env['MPLBACKEND'] = 'Agg'
+    cmd = [sys.executable, '-m', 'umanip_ros.cli', 'demo', mode,
+           '--scenario', SCENARIO, '--demos', str(DEMOS), '--trials', str(TRIALS),
+           '--out', str(out), '--domain-id', os.environ['ROS_DOMAIN_ID']]
+    try:
+        proc = subprocess.run(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                              text=True, timeout=240)
+    except subprocess.TimeoutExpired as err:
+        pytest.fail(f'the demo did not finish in 240 s:\n{(err.stdout or b"")[-4000:]}')
+    text = proc.stdout
+    assert proc.returncode == 0, text[-4000:]
+    print(text[-2500:])
+
+    # Progress: a line per demonstration and per trial, the training ETA, the table.
+    for i in range(1, DEMOS + 1):
+        assert f'[{SCENARIO}] demonstration {i}/{DEMOS}:' in text
+    for name in POLICIES:
+        for k in range(1, TRIALS + 1):
+            assert f'{name:8s} trial {k:2d}/{TRIALS}:' in text
+    assert 'ETA' in text and 's left' in text
+    assert 'clusters:' in text and str(out / 'results.json') in text
+
+    results = json.loads((out / 'results.json').read_text())
+    entry = results['scenarios'][SCENARIO]
+    assert results['mode'].endswith('separate processes' if mode == '--processes'
+                                    else 'one process')
+    assert results['domain_id'] == int(os.environ['ROS_DOMAIN_ID'])
+    assert entry['demonstrations'] == DEMOS
+    assert isinstance(entry['clusters'], int) and isinstance(entry['removed'], int)
+    assert 0 <= entry['removed'] < entry['samples']
+    assert set(entry['policies']) == set(POLICIES)
+    for name, r in entry['policies'].items():
+        assert r['trials'] == TRIALS, name
+        assert r['successes'] + r['collisions'] + r['timeouts'] == TRIALS, (name, r)
+        assert len(r['outcomes']) == TRIALS
+        # Every trial ended within the scenario's timeout of sim time.
+        timeout = load_scenario(SCENARIO).evaluation.timeout_s
+        assert all(0 < d <= timeout + 1e-6 for d in r['durations_s']), r['durations_s']
+
+    bags = sorted((out / SCENARIO / 'demos').iterdir())
+    assert len(bags) == DEMOS, bags
+    assert all((b / 'metadata.yaml').is_file() for b in bags)
+    assert (out / SCENARIO / 'trials.png').stat().st_size > 10_000
+    if mode == '--processes':
+        for node in ('iiwa_sim', 'ee_pose', 'scripted_teacher', 'teleop_relay'):
+            assert (out / SCENARIO / 'logs' / 'record' / f'{node}.log').is_file(), node
+    plots = entry['outputs']['plots']
+    assert plots and all(os.path.isfile(p) for p in plots)
+    for name, model in entry['outputs']['models'].items():
+        assert os.path.isfile(os.path.join(model, 'config.json')), name
