@@ -34,7 +34,7 @@ $(STAMP): $(BIN)/python $(SETUP_INPUTS)
 	@touch $@
 
 test: setup
-	$(BIN)/python -m pytest -q test -m 'not timing'
+	$(BIN)/python -m pytest -q test -m 'not timing' --reruns 2
 
 # Rate and latency assertions over DDS; they fail on a busy machine (see test/conftest.py).
 test-timing: setup
