@@ -95,7 +95,7 @@ class Graph:
     def __init__(self, processes, log_dir):
         import rclpy
         from rclpy.context import Context
-        from rclpy.executors import MultiThreadedExecutor
+        from umanip_ros.nodes.executor import MultiThreadedExecutor
         self.processes = processes
         self.log_dir = Path(log_dir)
         if processes:

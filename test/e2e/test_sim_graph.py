@@ -20,7 +20,6 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, Twist
 from rclpy.context import Context
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
@@ -28,6 +27,7 @@ from std_msgs.msg import String
 
 from umanip_ros.core.scenario import load_scenario
 from umanip_ros.nodes import convert
+from umanip_ros.nodes.executor import MultiThreadedExecutor
 
 SCENARIO = 'one_obstacle'
 DEMONSTRATIONS = 2

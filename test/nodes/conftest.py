@@ -19,9 +19,10 @@ from pathlib import Path
 import pytest
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+
+from umanip_ros.nodes.executor import MultiThreadedExecutor
 
 
 def wait_until(predicate, timeout, what, period=0.01):

@@ -31,13 +31,13 @@ import traceback
 
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
 from umanip_ros.core.config import CurationParams
 from umanip_ros.core.errors import ConfigError, UmanipError
 from umanip_ros.core.pipeline import curate
+from umanip_ros.nodes.executor import MultiThreadedExecutor
 from umanip_ros.nodes.run import run_node
 
 NODE_NAME = 'curator'
