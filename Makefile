@@ -12,7 +12,7 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3)
 # DDS discovery stays on this machine; conftest.py picks a per-run ROS_DOMAIN_ID.
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
-.PHONY: setup test test-timing demo bench lint clean distclean
+.PHONY: setup test demo bench lint clean distclean
 
 setup: $(STAMP)
 
@@ -34,11 +34,7 @@ $(STAMP): $(BIN)/python $(SETUP_INPUTS)
 	@touch $@
 
 test: setup
-	$(BIN)/python -m pytest -q test -m 'not timing' --reruns 2
-
-# Rate and latency assertions over DDS; they fail on a busy machine (see test/conftest.py).
-test-timing: setup
-	$(BIN)/python -m pytest -q test -m timing
+	$(BIN)/python -m pytest -q test --reruns 2
 
 demo: setup
 	$(BIN)/umanip demo

@@ -40,9 +40,6 @@ if importlib.util.find_spec('umanip_ros') is None:
 def pytest_configure(config):
     config.addinivalue_line(
         'markers', 'slow: takes more than a few seconds (deselect with -m "not slow")')
-    config.addinivalue_line(
-        'markers', 'timing: asserts rates or latencies over real DDS; flaky on a loaded 2-core '
-                   'machine, so `make test` leaves them out and `make test-timing` runs them')
 
 
 def pytest_report_header(config):

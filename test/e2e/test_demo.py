@@ -44,8 +44,7 @@ def test_the_demo_sets_its_own_domain(monkeypatch):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize('mode', [pytest.param('--processes', marks=pytest.mark.timing),
-                                  '--embedded'])
+@pytest.mark.parametrize('mode', ['--processes', '--embedded'])
 def test_shortened_demo(tmp_path, mode):
     out = tmp_path / 'demo'
     env = os.environ.copy()

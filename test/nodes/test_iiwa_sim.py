@@ -142,7 +142,6 @@ def test_bad_configuration_exits_with_code_1(node_processes):
     assert 'rate_hz' in proc.read_log()
 
 
-@pytest.mark.timing
 def test_follows_twist_holds_orientation_and_stops(sim_graph):
     graph, sim, probe, poses = sim_graph()
     stream = TwistStream(probe)
@@ -271,7 +270,6 @@ def test_reset_to_a_requested_point_and_to_random_starts(sim_graph):
     assert np.linalg.norm(points[0] - points[1]) > 1e-3
 
 
-@pytest.mark.timing
 def test_clock_drives_sim_time_nodes(sim_graph):
     graph, sim, probe, poses = sim_graph(real_time_factor=0.0)
     clocks, states, ticks = [], [], []
@@ -294,7 +292,6 @@ def test_clock_drives_sim_time_nodes(sim_graph):
     assert len(states[-1].velocity) == iiwa7.N_JOINTS
 
 
-@pytest.mark.timing
 def test_default_mode_is_the_driver_real_time_without_clock(ros_graph):
     graph = ros_graph()
     graph.add(IiwaSimulator(context=graph.context,

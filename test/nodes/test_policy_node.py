@@ -105,7 +105,6 @@ def test_commands_are_the_clamped_policy_action(policy_graph, model):
     assert math.isclose(np.linalg.norm(moving[0][:3]), MAX_LINEAR)
 
 
-@pytest.mark.timing
 def test_a_stale_or_bad_pose_gives_zero(policy_graph):
     graph, node, probe = policy_graph()
     for _ in range(5):

@@ -147,7 +147,6 @@ def test_bad_configuration_raises(ros_graph, params, name):
                             parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
 
 
-@pytest.mark.timing
 def test_start_demo_resets_presses_steers_to_the_goal_and_stops(teacher_graph):
     graph, robot, teacher, watch = teacher_graph()
     scenario = robot.scenario
@@ -187,7 +186,6 @@ def test_start_demo_resets_presses_steers_to_the_goal_and_stops(teacher_graph):
     assert all(len(j.axes) == 6 for j in watch.joys)
 
 
-@pytest.mark.timing
 def test_autostart_runs_the_demonstrations_back_to_back(teacher_graph):
     graph, robot, teacher, watch = teacher_graph(autostart=True, demonstrations=2, pause_s=0.5)
     graph.wait_for(lambda: watch.status.get('completed') == 2 and

@@ -119,7 +119,6 @@ def test_bad_configuration_raises_by_name(ros_graph, tmp_path, params, name):
         TeleopRelay(context=graph.context, parameter_overrides=overrides)
 
 
-@pytest.mark.timing
 def test_republishes_at_the_rate_and_zeroes_stale_input(relay_graph):
     graph, relay, probe = relay_graph(input_timeout=0.3)
     inputs = [0.05 + 0.005 * i for i in range(10)]
