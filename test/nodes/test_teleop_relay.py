@@ -14,8 +14,10 @@ import time
 
 import numpy as np
 import pytest
+import rclpy
 import yaml
-from geometry_msgs.msg import PoseStamped, Twist
+from geometry_msgs.msg import PoseStamped, Twist, Vector3
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import Joy
@@ -153,6 +155,32 @@ def test_each_input_is_relayed_at_once_not_at_the_next_tick(relay_graph):
                    'every input relayed')
     # The 1 Hz timer alone could have carried at most three of the five values by now.
     assert relay.stats['inputs'] == 5 and relay.stats['published'] >= 5
+
+
+def test_inputs_that_queued_up_are_relayed_in_one_callback(ros_context, tmp_path):
+    # No executor spins while the inputs arrive; the first callback then relays them all.
+    context = ros_context()
+    relay = TeleopRelay(context=context, parameter_overrides=[
+        Parameter('output_dir', value=str(tmp_path)), Parameter('rate_hz', value=0.1)])
+    sender = rclpy.create_node('sender', context=context)
+    pub = sender.create_publisher(Twist, TWIST_TOPIC, QoSProfile(depth=100))
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(relay)
+    try:
+        deadline = time.monotonic() + 10.0
+        while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        sent = [round(0.01 + 0.001 * i, 6) for i in range(20)]
+        for v in sent:
+            pub.publish(Twist(linear=Vector3(x=v)))
+        time.sleep(0.5)                        # delivered into the relay's queue meanwhile
+        executor.spin_once(timeout_sec=5.0)
+        assert relay.stats['inputs'] == len(sent)
+        assert relay.stats['published'] == len(sent)
+    finally:
+        executor.shutdown()
+        sender.destroy_node()
+        relay.destroy_node()
 
 
 def _dedup(values):

@@ -27,6 +27,7 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped, Twist
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
@@ -57,6 +58,8 @@ INPUT_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 #: Poses are a sensor stream (best effort), with a queue deep for the same reason (1 s).
 POSE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT,
                       history=HistoryPolicy.KEEP_LAST)
+#: Most queued inputs relayed in one callback (the other callbacks get their turn after).
+DRAIN_LIMIT = 100
 #: GIL switch interval of the relay process (Python's default is 5 ms): when the writer thread
 #: holds the GIL, a new input waits at most this long for the relay's thread.
 SWITCH_INTERVAL_S = 0.0005
@@ -90,6 +93,20 @@ DESCRIPTIONS = {
 }
 
 
+def _take_waiting(subscription):
+    """The next message already queued on ``subscription``, or None; never waits.
+
+    It takes the message the way rclpy's executor does before calling back
+    (``Subscription.handle.take_message``).
+    """
+    try:
+        with subscription.handle:
+            taken = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+    except InvalidHandle:   # destroyed meanwhile (shutting down)
+        return None
+    return None if taken is None else taken[0]
+
+
 class _NextRound:
     """Awaiting this suspends an rclpy task until the executor's next round of callbacks."""
 
@@ -119,8 +136,8 @@ class TeleopRelay(Node):
         relay = MutuallyExclusiveCallbackGroup()
         services = MutuallyExclusiveCallbackGroup()
         self._pub = self.create_publisher(Twist, COMMAND_TOPIC, COMMAND_QOS, callback_group=relay)
-        self.create_subscription(Twist, TWIST_TOPIC, self._on_twist, INPUT_QOS,
-                                 callback_group=relay)
+        self._twist_sub = self.create_subscription(Twist, TWIST_TOPIC, self._on_twist,
+                                                   INPUT_QOS, callback_group=relay)
         self.create_subscription(PoseStamped, POSE_TOPIC, self._on_pose, POSE_QOS,
                                  callback_group=relay)
         self.create_subscription(Joy, JOY_TOPIC, self._on_joy, 10, callback_group=relay)
@@ -150,6 +167,15 @@ class TeleopRelay(Node):
         self._session.record_command(t_ns, command)
 
     def _on_twist(self, msg):
+        # Inputs that queued up meanwhile are relayed in the same callback: each executor round
+        # costs far more than relaying one input, so a relay that fell behind catches up at once.
+        for _ in range(DRAIN_LIMIT):
+            self._relay(msg)
+            msg = _take_waiting(self._twist_sub)
+            if msg is None:
+                return
+
+    def _relay(self, msg):
         t_ns = self._now_ns()
         self.stats['inputs'] += 1
         try:
