@@ -8,9 +8,6 @@ back; both must reach the goal without a contact, on different routes.
 """
 
 import json
-import os
-import subprocess
-import sys
 import threading
 import time
 
@@ -86,41 +83,18 @@ class Watch(Node):
             self.poses.append(convert.pose_to_array(msg)[:3])
 
 
-@pytest.fixture
-def processes(tmp_path):
-    procs = []
-
-    def start(module, *params):
-        args = [a for p in params for a in ('-p', p)]
-        log = open(tmp_path / f'{module.rsplit(".", 1)[-1]}.log', 'w')
-        procs.append((subprocess.Popen([sys.executable, '-m', module, '--ros-args', *args],
-                                       stdout=log, stderr=subprocess.STDOUT,
-                                       env=os.environ.copy()), log))
-
-    yield start
-    for proc, _ in procs:
-        if proc.poll() is None:
-            proc.terminate()
-    for proc, log in procs:
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-        log.close()
-
-
 def logs(tmp_path):
     return '\n'.join(f'--- {p.name}\n{p.read_text()[-3000:]}' for p in tmp_path.glob('*.log'))
 
 
-def test_teacher_demonstrations_reach_the_goal_without_contact(processes, tmp_path):
+def test_teacher_demonstrations_reach_the_goal_without_contact(node_processes, tmp_path):
     scenario = load_scenario(SCENARIO)
-    processes('umanip_ros.nodes.iiwa_sim', f'scenario:={SCENARIO}', 'publish_clock:=true',
-              'real_time_factor:=4.0')
-    processes('umanip_ros.nodes.ee_pose', 'use_sim_time:=true')
-    processes('umanip_ros.nodes.scripted_teacher', f'scenario:={SCENARIO}', 'use_sim_time:=true',
-              'autostart:=true', f'demonstrations:={DEMONSTRATIONS}', 'pause_s:=0.5')
+    node_processes('umanip_ros.nodes.iiwa_sim', {'scenario': SCENARIO, 'publish_clock': True,
+                                                 'real_time_factor': 4.0})
+    node_processes('umanip_ros.nodes.ee_pose', {'use_sim_time': True})
+    node_processes('umanip_ros.nodes.scripted_teacher', {
+        'scenario': SCENARIO, 'use_sim_time': True, 'autostart': True,
+        'demonstrations': DEMONSTRATIONS, 'pause_s': 0.5})
 
     context = Context()
     rclpy.init(context=context)

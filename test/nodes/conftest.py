@@ -1,20 +1,16 @@
-"""Shared fixtures for the node tests: rclpy contexts, spinning graphs, node processes.
+"""Shared fixtures for the node tests: rclpy contexts and spinning graphs.
 
 Every test gets its own ``rclpy.Context`` (on the run's ``ROS_DOMAIN_ID``, see
 ``test/conftest.py``), so nothing leaks between tests.  :class:`Graph` spins the nodes under test
-and the test's own probe nodes in a ``MultiThreadedExecutor`` on a background thread; tests wait
-for what they expect with :meth:`Graph.wait_for`, a bounded polling loop.  ``node_processes``
-runs node modules as separate processes with the test's environment (same domain, localhost
-discovery) and terminates them all afterwards.  ``declared_defaults`` reads a node's declared
-parameter defaults, for the tests that compare them with ``config/<node>.yaml``.
+and the test's own probe nodes in a ``MultiThreadedExecutor`` (the package's, see
+``umanip_ros/nodes/executor.py``) on a background thread; tests wait for what they expect with
+:meth:`Graph.wait_for`, a bounded polling loop.  ``declared_defaults`` reads a node's declared
+parameter defaults, for the tests that compare them with ``config/<node>.yaml``.  Nodes in
+processes of their own: ``node_processes`` in ``test/conftest.py``.
 """
 
-import os
-import subprocess
-import sys
 import threading
 import time
-from pathlib import Path
 
 import pytest
 import rclpy
@@ -125,47 +121,3 @@ def declared_defaults():
                 if name not in own and p.type_ != Parameter.Type.NOT_SET}
 
     return defaults
-
-
-def ros_args(params):
-    """``--ros-args -p name:=value ...`` for a dict of parameters (YAML-style values)."""
-    args = ['--ros-args']
-    for name, value in params.items():
-        if isinstance(value, bool):
-            text = 'true' if value else 'false'
-        elif isinstance(value, (list, tuple)):
-            text = '[' + ','.join(repr(float(v)) for v in value) + ']'
-        else:
-            text = str(value)
-        args += ['-p', f'{name}:={text}']
-    return args
-
-
-@pytest.fixture
-def node_processes(tmp_path):
-    """Factory starting ``python -m <module>`` node processes; all terminated afterwards.
-
-    ``start(module, params)`` returns the ``Popen``; its output goes to a log file in
-    ``tmp_path``, whose text ``proc.read_log()`` returns (for assertion messages).
-    """
-    procs = []
-
-    def start(module, params=None):
-        log = open(tmp_path / f'{module.rsplit(".", 1)[-1]}.log', 'w')
-        proc = subprocess.Popen([sys.executable, '-m', module, *ros_args(params or {})],
-                                stdout=log, stderr=subprocess.STDOUT, env=os.environ.copy())
-        proc.read_log = lambda: Path(log.name).read_text()
-        procs.append((proc, log))
-        return proc
-
-    yield start
-    for proc, _ in procs:
-        if proc.poll() is None:
-            proc.terminate()
-    for proc, log in procs:
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-        log.close()
