@@ -190,6 +190,9 @@ def main(argv=None):
         sent = np.arange(1, n + 1)
         both = [i for i in sent if i in probe.direct and i in probe.relayed]
         latency_us = np.array([probe.relayed[i] - probe.direct[i] for i in both]) / 1e3
+        # How evenly the inputs arrived: a stalled sender catches up in a burst, and the relay
+        # can only work through a burst one input after another.
+        gaps_us = np.diff(np.sort([probe.direct[i] for i in both])) / 1e3
         lost_commands = n - sum(1 for i in sent if i in probe.relayed)
         streams = bagio.read_bag(out / SESSION / 'demo_000')
         in_bag = set(np.rint(streams.commands[:, 0]).astype(np.int64).tolist())
@@ -203,6 +206,11 @@ def main(argv=None):
                   f'median {np.median(latency_us):.0f} us, p90 {np.percentile(latency_us, 90):.0f}'
                   f' us, p99 {np.percentile(latency_us, 99):.0f} us, '
                   f'max {latency_us.max():.0f} us')
+        if len(gaps_us):
+            print(f'inputs as received here (direct): interval median '
+                  f'{np.median(gaps_us):.0f} us, p1 {np.percentile(gaps_us, 1):.0f} us, '
+                  f'p99 {np.percentile(gaps_us, 99):.0f} us, '
+                  f'longest gap {gaps_us.max() / 1e3:.1f} ms')
         print(f'CPU while streaming: relay {100 * relay_cpu:.0f} %, this benchmark '
               f'{100 * own_cpu:.0f} % of one core ({os.cpu_count()} cores, load average '
               f'{os.getloadavg()[0]:.1f})')

@@ -157,29 +157,38 @@ def test_each_input_is_relayed_at_once_not_at_the_next_tick(relay_graph):
     assert relay.stats['inputs'] == 5 and relay.stats['published'] >= 5
 
 
-def test_inputs_that_queued_up_are_relayed_in_one_callback(ros_context, tmp_path):
-    # No executor spins while the inputs arrive; the first callback then relays them all.
+def test_inputs_are_relayed_without_an_executor(ros_context, tmp_path):
+    # The input has a thread of its own: nothing spins the relay here, yet every input is
+    # published on /lbr/command/twist, in order.  (The command topic keeps only the newest
+    # sample, as the robot wants, so a subscriber may skip one of a quick burst.)
     context = ros_context()
     relay = TeleopRelay(context=context, parameter_overrides=[
         Parameter('output_dir', value=str(tmp_path)), Parameter('rate_hz', value=0.1)])
-    sender = rclpy.create_node('sender', context=context)
-    pub = sender.create_publisher(Twist, TWIST_TOPIC, QoSProfile(depth=100))
+    other = rclpy.create_node('robot_and_mouse', context=context)
+    pub = other.create_publisher(Twist, TWIST_TOPIC, QoSProfile(depth=100))
+    got = []
+    other.create_subscription(Twist, COMMAND_TOPIC, lambda m: got.append(m.linear.x),
+                              QoSProfile(depth=100))
     executor = SingleThreadedExecutor(context=context)
-    executor.add_node(relay)
+    executor.add_node(other)                   # the test's node only
     try:
         deadline = time.monotonic() + 10.0
-        while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+        while pub.get_subscription_count() == 0 or other.count_publishers(COMMAND_TOPIC) == 0:
+            assert time.monotonic() < deadline, 'the relay was not discovered'
             time.sleep(0.01)
         sent = [round(0.01 + 0.001 * i, 6) for i in range(20)]
         for v in sent:
             pub.publish(Twist(linear=Vector3(x=v)))
-        time.sleep(0.5)                        # delivered into the relay's queue meanwhile
-        executor.spin_once(timeout_sec=5.0)
-        assert relay.stats['inputs'] == len(sent)
-        assert relay.stats['published'] == len(sent)
+        deadline = time.monotonic() + 10.0
+        while (not got or round(got[-1], 6) != sent[-1]) and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        received = [round(v, 6) for v in got]
+        assert received and received[-1] == sent[-1]
+        assert received == sorted(received) and set(received) <= set(sent)
+        assert relay.stats['inputs'] == relay.stats['published'] == len(sent)
     finally:
         executor.shutdown()
-        sender.destroy_node()
+        other.destroy_node()
         relay.destroy_node()
 
 

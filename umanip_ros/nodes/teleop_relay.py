@@ -10,24 +10,31 @@ every ``/lbr/state/pose`` goes into its bag (:class:`umanip_ros.core.teleop.Reco
 demonstrations (``umanip_ros.core.spacenav.ButtonGestures``), and so do the services
 ``~/start_demo``, ``~/stop_demo`` and ``~/discard_demo`` (std_srvs/Trigger).
 
-Threads: the relay's callbacks (input, timer, poses, buttons) share one mutually exclusive
-callback group and never touch the disk: they queue messages for the session's writer thread.
-The services run in a group of their own, and ``~/stop_demo`` / ``~/discard_demo`` answer once
-the writer has closed (or deleted) the bag, so a script can read the bag right after; they are
-coroutines that wait without holding the executor, so the relay goes on meanwhile, also under
-the single-threaded executor of ``rclpy.spin`` (measured: rclpy's multi-threaded executor cannot
-keep up with 1 kHz input).  On SIGINT / SIGTERM the demonstration in progress is closed as a
-complete bag; after ``kill -9`` only it is lost.
+Threads: the input has a thread of its own that waits on the ``/spacenav/twist`` subscription
+alone and relays each message as it comes, without an executor round per message (the
+executor never sees that subscription).  The timer, poses and buttons share one mutually
+exclusive callback group of the executor, and a lock keeps the timer and the input thread
+apart.  Nothing on the relay's path touches the disk: messages are queued for the session's
+writer thread.  The services run in a group of their own, and ``~/stop_demo`` /
+``~/discard_demo`` answer once the writer has closed (or deleted) the bag, so a script can read
+the bag right after; they are coroutines that wait without holding the executor, so the timer
+goes on meanwhile, also under the single-threaded executor of ``rclpy.spin``.  On SIGINT /
+SIGTERM the demonstration in progress is closed as a complete bag; after ``kill -9`` only it is
+lost.
 """
 
+import gc
 import sys
+import threading
 import time
 
 import numpy as np
+import rclpy
 from geometry_msgs.msg import PoseStamped, Twist
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.callback_groups import CallbackGroup, MutuallyExclusiveCallbackGroup
 from rclpy.exceptions import InvalidHandle
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
@@ -58,8 +65,8 @@ INPUT_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 #: Poses are a sensor stream (best effort), with a queue deep for the same reason (1 s).
 POSE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT,
                       history=HistoryPolicy.KEEP_LAST)
-#: Most queued inputs relayed in one callback (the other callbacks get their turn after).
-DRAIN_LIMIT = 100
+#: The input thread looks at its stop flag at least this often (ns).
+INPUT_WAIT_NS = 100_000_000
 #: GIL switch interval of the relay process (Python's default is 5 ms): when the writer thread
 #: holds the GIL, a new input waits at most this long for the relay's thread.
 SWITCH_INTERVAL_S = 0.0005
@@ -91,6 +98,19 @@ DESCRIPTIONS = {
     'session': 'session folder name; empty: session_<YYYYmmdd_HHMMSS>',
     'storage': 'bag storage: mcap or sqlite3',
 }
+
+
+class _NotByTheExecutor(CallbackGroup):
+    """A callback group whose entities no executor waits on or calls: a thread of ours does."""
+
+    def can_execute(self, entity):
+        return False
+
+    def beginning_execution(self, entity):
+        return False
+
+    def ending_execution(self, entity):
+        pass
 
 
 def _take_waiting(subscription):
@@ -136,8 +156,11 @@ class TeleopRelay(Node):
         relay = MutuallyExclusiveCallbackGroup()
         services = MutuallyExclusiveCallbackGroup()
         self._pub = self.create_publisher(Twist, COMMAND_TOPIC, COMMAND_QOS, callback_group=relay)
+        # The input has a thread of its own (see _input_loop); the lock keeps it and the
+        # timer apart.
+        self._relay_lock = threading.Lock()
         self._twist_sub = self.create_subscription(Twist, TWIST_TOPIC, self._on_twist,
-                                                   INPUT_QOS, callback_group=relay)
+                                                   INPUT_QOS, callback_group=_NotByTheExecutor())
         self.create_subscription(PoseStamped, POSE_TOPIC, self._on_pose, POSE_QOS,
                                  callback_group=relay)
         self.create_subscription(Joy, JOY_TOPIC, self._on_joy, 10, callback_group=relay)
@@ -147,6 +170,10 @@ class TeleopRelay(Node):
                               ('discard_demo', self._session.discard)):
             self.create_service(Trigger, f'~/{name}', self._service(name, request),
                                 callback_group=services)
+        self._stop = threading.Event()
+        self._input_thread = threading.Thread(target=self._input_loop, name='relay-input',
+                                              daemon=True)
+        self._input_thread.start()
         self.get_logger().info(
             f'relaying {TWIST_TOPIC} to {COMMAND_TOPIC} at {p["rate_hz"]:g} Hz; recording '
             f'session {self._session.path}')
@@ -166,14 +193,33 @@ class TeleopRelay(Node):
         self.stats['published'] += 1
         self._session.record_command(t_ns, command)
 
+    def _input_loop(self):
+        """Relay every input as it arrives, in this thread, outside the executor.
+
+        An rclpy executor round costs 0.2-0.3 ms of Python (it rebuilds its wait set from every
+        entity of the node), more than relaying an input; at 1 kHz those rounds took 70 % of a
+        core and queued inputs behind one another.  This thread waits on a wait set that holds
+        the input subscription alone (as ``rclpy.wait_for_message`` does) and takes every
+        message that is there.
+        """
+        sub = self._twist_sub
+        try:
+            wait_set = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, self.context.handle)
+            while not self._stop.is_set():
+                with sub.handle:
+                    wait_set.clear_entities()
+                    wait_set.add_subscription(sub.handle)
+                    wait_set.wait(INPUT_WAIT_NS)
+                msg = _take_waiting(sub)
+                while msg is not None and not self._stop.is_set():
+                    self._on_twist(msg)
+                    msg = _take_waiting(sub)
+        except (InvalidHandle, _rclpy.RCLError, _rclpy.InvalidHandle):
+            return      # shutting down: the context or the subscription is gone
+
     def _on_twist(self, msg):
-        # Inputs that queued up meanwhile are relayed in the same callback: each executor round
-        # costs far more than relaying one input, so a relay that fell behind catches up at once.
-        for _ in range(DRAIN_LIMIT):
+        with self._relay_lock:
             self._relay(msg)
-            msg = _take_waiting(self._twist_sub)
-            if msg is None:
-                return
 
     def _relay(self, msg):
         t_ns = self._now_ns()
@@ -193,6 +239,10 @@ class TeleopRelay(Node):
         self._send(command, t_ns)
 
     def _on_timer(self):
+        with self._relay_lock:
+            self._tick()
+
+    def _tick(self):
         t_ns = self._now_ns()
         command, fresh = self._hold.current(t_ns)
         if self._was_fresh and not fresh:
@@ -259,15 +309,24 @@ class TeleopRelay(Node):
 
     def destroy_node(self):
         """Close the demonstration in progress (a complete bag) before the node goes."""
+        self._stop.set()
+        self._input_thread.join(timeout=2 * INPUT_WAIT_NS / 1e9)
         outcome = self._session.close()
         if outcome is not None:
             self._log_line('info', f'shutting down: {outcome.message}')
         super().destroy_node()
 
 
+def _spin(node):
+    # Everything built so far (modules, the node) lives for the whole run: frozen, a full
+    # garbage collection no longer walks it, which took tens of ms every ~0.5 s at 1 kHz.
+    gc.freeze()
+    rclpy.spin(node)
+
+
 def main(args=None):
     sys.setswitchinterval(SWITCH_INTERVAL_S)
-    return run_node(TeleopRelay, NODE_NAME, args)
+    return run_node(TeleopRelay, NODE_NAME, args, spin=_spin)
 
 
 if __name__ == '__main__':
