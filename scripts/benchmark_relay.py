@@ -2,11 +2,16 @@
 """Benchmark the teleop relay: its added latency, and recording at 1 kHz input without loss.
 
 The relay runs in its own process, as ``ros2 run umanip_ros teleop_relay`` would, with its
-default executor; this script is the space mouse and the robot.  It publishes ``/spacenav/twist``
+default executor; this script is the space mouse and the robot, the space mouse in a process of
+its own (``--sender process``, as on the robot; ``--sender thread`` puts it beside the
+receiver in this process, as before 2026-12-12).  The space mouse publishes ``/spacenav/twist``
 at ``--rate`` (1000 Hz) for ``--duration`` s with a sequence number in ``linear.x`` (the relay
 runs with scale 1, no dead band and no effective speed limit, so its command carries the number
 unchanged) and ``/lbr/state/pose`` at ``--pose-rate`` (100 Hz), and records one demonstration
 meanwhile through ``~/start_demo`` / ``~/stop_demo``.
+
+First, for ``MACHINE_CHECK_S`` (5 s), a loop that only sleeps 1 ms counts how often and how
+long the machine holds it up by more than 5 ms: the floor under any latency measured after.
 
 What is measured.  This process subscribes to both ``/spacenav/twist`` and
 ``/lbr/command/twist``.  For input ``i``, ``t_direct(i)`` is when the DDS layer of this process
@@ -27,6 +32,7 @@ process id).
 """
 
 import argparse
+import json
 import os
 from pathlib import Path
 import shutil
@@ -42,6 +48,10 @@ import numpy as np
 
 SESSION = 'bench'
 PROCESS_TIMEOUT_S = 30.0
+#: After the last input, before ~/stop_demo: time for the relay to finish the stream.
+SETTLE_S = 1.0
+#: Length of the check of the machine's own stalls before the benchmark.
+MACHINE_CHECK_S = 5.0
 
 
 def parse_args(argv):
@@ -56,6 +66,12 @@ def parse_args(argv):
                         help='ROS_DOMAIN_ID (default: 1..101 from the process id)')
     parser.add_argument('--storage', default='mcap', choices=('mcap', 'sqlite3'))
     parser.add_argument('--keep', action='store_true', help='keep the recorded bag')
+    parser.add_argument('--sender', default='process', choices=('process', 'thread'),
+                        help='where the space mouse runs: a process of its own, as on the robot '
+                             '(default), or a thread of this process, beside the receiver')
+    parser.add_argument('--role', default='main', choices=('main', 'sender'),
+                        help=argparse.SUPPRESS)
+    parser.add_argument('--relay-pid', type=int, default=None, help=argparse.SUPPRESS)
     return parser.parse_args(argv)
 
 
@@ -64,35 +80,51 @@ def _sequence(cdr):
     return int(struct.unpack_from('<d', cdr, 4)[0])
 
 
-class Probe:
-    """The space mouse and the robot: publishes inputs and poses, collects receive times."""
+class Receiver:
+    """The robot and a listener beside the space mouse: collects receive times."""
 
     def __init__(self, node):
-        from geometry_msgs.msg import PoseStamped, Twist
-        from rclpy.qos import QoSProfile, ReliabilityPolicy
-        from std_srvs.srv import Trigger
+        from geometry_msgs.msg import Twist
 
-        from umanip_ros.core.bag_schema import COMMAND_TOPIC, POSE_TOPIC
+        from umanip_ros.core.bag_schema import COMMAND_TOPIC
         from umanip_ros.nodes.teleop_relay import TWIST_TOPIC
 
-        self.node = node
-        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-        self.twist_pub = node.create_publisher(Twist, TWIST_TOPIC, qos)
-        self.pose_pub = node.create_publisher(PoseStamped, POSE_TOPIC, qos)
         self.direct, self.relayed = {}, {}
         # Raw subscriptions: the sequence number is read straight from the CDR bytes, which
         # keeps this process's own load (it shares the machine with the relay) down.
-        node.create_subscription(Twist, TWIST_TOPIC, self._on_direct, qos, raw=True)
-        node.create_subscription(Twist, COMMAND_TOPIC, self._on_relayed, qos, raw=True)
-        self.start = node.create_client(Trigger, '/teleop_relay/start_demo')
-        self.stop = node.create_client(Trigger, '/teleop_relay/stop_demo')
-        self.Twist, self.PoseStamped = Twist, PoseStamped
+        node.create_subscription(Twist, TWIST_TOPIC, self._on_direct, _qos(), raw=True)
+        node.create_subscription(Twist, COMMAND_TOPIC, self._on_relayed, _qos(), raw=True)
 
     def _on_direct(self, data, info):
         self.direct.setdefault(_sequence(data), info['received_timestamp'])
 
     def _on_relayed(self, data, info):
         self.relayed.setdefault(_sequence(data), info['received_timestamp'])
+
+
+class Sender:
+    """The space mouse and the pose source; starts and stops the demonstration."""
+
+    def __init__(self, node):
+        from geometry_msgs.msg import PoseStamped, Twist
+        from std_srvs.srv import Trigger
+
+        from umanip_ros.core.bag_schema import POSE_TOPIC
+        from umanip_ros.nodes.teleop_relay import TWIST_TOPIC
+
+        self.node = node
+        self.twist_pub = node.create_publisher(Twist, TWIST_TOPIC, _qos())
+        self.pose_pub = node.create_publisher(PoseStamped, POSE_TOPIC, _qos())
+        self.start = node.create_client(Trigger, '/teleop_relay/start_demo')
+        self.stop = node.create_client(Trigger, '/teleop_relay/stop_demo')
+        self.Twist = Twist
+
+    def wait_ready(self):
+        wait_until(lambda: self.start.service_is_ready() and self.stop.service_is_ready(),
+                   'the relay\'s services')
+        # Two subscribers of the input: the relay and the receiver.
+        wait_until(lambda: self.twist_pub.get_subscription_count() >= 2
+                   and self.pose_pub.get_subscription_count() >= 1, 'the relay\'s subscriptions')
 
     def call(self, client, timeout_s=PROCESS_TIMEOUT_S):
         from std_srvs.srv import Trigger
@@ -124,6 +156,49 @@ class Probe:
                 poses += 1
         return poses, time.perf_counter() - t0
 
+    def run(self, args, relay_pid):
+        """Warm up, record one demonstration of ``args.duration`` s of input, stop it."""
+        self.wait_ready()
+        pose_every = max(1, int(round(args.rate / args.pose_rate)))
+        n_warm = int(args.warmup * args.rate)
+        # Warm-up inputs are numbered from 10**7 up and left out of the statistics.
+        self.stream(10 ** 7, n_warm, args.rate, n_warm + 1)
+        reply = self.call(self.start)
+        assert reply.success, reply.message
+        n = int(args.duration * args.rate)
+        cpu_before = cpu_seconds(relay_pid), cpu_seconds(os.getpid())
+        poses, took = self.stream(1, n, args.rate, pose_every)
+        result = {'n': n, 'poses': poses, 'took': took,
+                  'relay_cpu': (cpu_seconds(relay_pid) - cpu_before[0]) / took,
+                  'sender_cpu': (cpu_seconds(os.getpid()) - cpu_before[1]) / took}
+        time.sleep(SETTLE_S)  # the last inputs and poses through the relay
+        reply = self.call(self.stop)
+        assert reply.success, reply.message
+        return result
+
+
+def _qos():
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    return QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def machine_stalls(seconds=MACHINE_CHECK_S, period=0.001):
+    """Gaps (ms) over 5 ms in a loop that only sleeps ``period``: what the machine itself adds.
+
+    Run before anything else starts; on a shared virtual machine a process that does nothing is
+    held up now and then, and no relay can be faster than that.
+    """
+    gaps = []
+    t = time.perf_counter()
+    end = t + seconds
+    while t < end:
+        time.sleep(period)
+        now = time.perf_counter()
+        if now - t > 0.005:
+            gaps.append((now - t) * 1e3)
+        t = now
+    return gaps
+
 
 def cpu_seconds(pid):
     """User + system CPU time of a process so far (Linux /proc)."""
@@ -139,11 +214,42 @@ def wait_until(condition, what, timeout_s=PROCESS_TIMEOUT_S):
         time.sleep(0.02)
 
 
+def _sender_main(args):
+    """``--role sender``: the space mouse in a process of its own; prints its result as JSON."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    rclpy.init()
+    node = rclpy.create_node('benchmark_relay_sender')
+    sender = Sender(node)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    done = threading.Event()
+
+    def spin():
+        while not done.is_set():
+            executor.spin_once(timeout_sec=0.05)
+
+    spinner = threading.Thread(target=spin, daemon=True)
+    spinner.start()
+    try:
+        print(json.dumps(sender.run(args, args.relay_pid)), flush=True)
+    finally:
+        done.set()
+        spinner.join(timeout=5.0)
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
 def main(argv=None):
     args = parse_args(argv)
     domain = args.domain_id if args.domain_id is not None else 1 + os.getpid() % 101
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     os.environ['ROS_DOMAIN_ID'] = str(domain)
+    if args.role == 'sender':
+        return _sender_main(args)
+    stalls = machine_stalls()
 
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -158,49 +264,49 @@ def main(argv=None):
          '--log-level', 'warn'], env=os.environ.copy())
     rclpy.init()
     node = rclpy.create_node('benchmark_relay')
-    probe = Probe(node)
+    receiver = Receiver(node)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     spinner = threading.Thread(target=executor.spin, daemon=True)
     spinner.start()
+    sender_proc = None
     try:
-        wait_until(lambda: probe.start.service_is_ready() and probe.stop.service_is_ready(),
-                   'the relay\'s services')
-        wait_until(lambda: probe.twist_pub.get_subscription_count() >= 2
-                   and probe.pose_pub.get_subscription_count() >= 1, 'the relay\'s subscriptions')
-        pose_every = max(1, int(round(args.rate / args.pose_rate)))
-        n_warm = int(args.warmup * args.rate)
-        # Warm-up inputs are numbered from 10**7 up and left out of the statistics.
-        probe.stream(10 ** 7, n_warm, args.rate, n_warm + 1)
-        reply = probe.call(probe.start)
-        assert reply.success, reply.message
-        n = int(args.duration * args.rate)
-        cpu_before = cpu_seconds(relay.pid), cpu_seconds(os.getpid())
-        poses, took = probe.stream(1, n, args.rate, pose_every)
-        relay_cpu = (cpu_seconds(relay.pid) - cpu_before[0]) / took
-        own_cpu = (cpu_seconds(os.getpid()) - cpu_before[1]) / took
-        try:
-            wait_until(lambda: n in probe.relayed, 'the last relayed input', timeout_s=5.0)
-        except TimeoutError:
-            pass  # counted as lost below
-        time.sleep(0.2)  # the last poses on their way
-        reply = probe.call(probe.stop)
-        assert reply.success, reply.message
+        cpu_before = cpu_seconds(os.getpid())
+        t0 = time.monotonic()
+        if args.sender == 'process':
+            sender_proc = subprocess.Popen(
+                [sys.executable, __file__, *(argv if argv is not None else sys.argv[1:]),
+                 '--role', 'sender', '--relay-pid', str(relay.pid), '--domain-id', str(domain)],
+                stdout=subprocess.PIPE, text=True, env=os.environ.copy())
+            stdout, _ = sender_proc.communicate(
+                timeout=args.warmup + args.duration + 3 * PROCESS_TIMEOUT_S)
+            if sender_proc.returncode != 0:
+                raise RuntimeError(f'the sender process failed (exit {sender_proc.returncode})')
+            result = json.loads(stdout.strip().splitlines()[-1])
+        else:
+            result = Sender(node).run(args, relay.pid)
+        # This process's share while the inputs streamed (set-up and settling included).
+        own_cpu = (cpu_seconds(os.getpid()) - cpu_before) / (time.monotonic() - t0)
+        n, poses, took, relay_cpu = (result[k] for k in ('n', 'poses', 'took', 'relay_cpu'))
 
         sent = np.arange(1, n + 1)
-        both = [i for i in sent if i in probe.direct and i in probe.relayed]
-        latency_us = np.array([probe.relayed[i] - probe.direct[i] for i in both]) / 1e3
+        both = [i for i in sent if i in receiver.direct and i in receiver.relayed]
+        latency_us = np.array([receiver.relayed[i] - receiver.direct[i] for i in both]) / 1e3
         # How evenly the inputs arrived: a stalled sender catches up in a burst, and the relay
         # can only work through a burst one input after another.
-        gaps_us = np.diff(np.sort([probe.direct[i] for i in both])) / 1e3
-        lost_commands = n - sum(1 for i in sent if i in probe.relayed)
+        gaps_us = np.diff(np.sort([receiver.direct[i] for i in both])) / 1e3
+        lost_commands = n - sum(1 for i in sent if i in receiver.relayed)
         streams = bagio.read_bag(out / SESSION / 'demo_000')
         in_bag = set(np.rint(streams.commands[:, 0]).astype(np.int64).tolist())
         missing = [int(i) for i in sent if int(i) not in in_bag]
 
         print(f'teleop_relay benchmark: {n} inputs at {args.rate:g} Hz over {took:.2f} s '
               f'(achieved {n / took:.0f} Hz), poses at {args.pose_rate:g} Hz, '
-              f'storage {args.storage}, ROS_DOMAIN_ID={domain}')
+              f'storage {args.storage}, sender in a {args.sender} of its own, '
+              f'ROS_DOMAIN_ID={domain}')
+        print(f'the machine alone, before: a loop sleeping 1 ms was held up {len(stalls)} times '
+              f'by more than 5 ms in {MACHINE_CHECK_S:g} s'
+              + (f', longest {max(stalls):.0f} ms' if stalls else ''))
         if len(latency_us):
             print(f'added latency (relayed minus direct receive time, {len(latency_us)} inputs): '
                   f'median {np.median(latency_us):.0f} us, p90 {np.percentile(latency_us, 90):.0f}'
@@ -211,7 +317,9 @@ def main(argv=None):
                   f'{np.median(gaps_us):.0f} us, p1 {np.percentile(gaps_us, 1):.0f} us, '
                   f'p99 {np.percentile(gaps_us, 99):.0f} us, '
                   f'longest gap {gaps_us.max() / 1e3:.1f} ms')
-        print(f'CPU while streaming: relay {100 * relay_cpu:.0f} %, this benchmark '
+        sender_cpu = (f', sender {100 * result["sender_cpu"]:.0f} %'
+                      if args.sender == 'process' else '')
+        print(f'CPU while streaming: relay {100 * relay_cpu:.0f} %{sender_cpu}, this process '
               f'{100 * own_cpu:.0f} % of one core ({os.cpu_count()} cores, load average '
               f'{os.getloadavg()[0]:.1f})')
         print(f'relayed commands lost on the way to the subscriber: {lost_commands}')
@@ -224,6 +332,8 @@ def main(argv=None):
         print('zero loss: ' + ('yes' if ok else 'NO'))
         return 0 if ok else 1
     finally:
+        if sender_proc is not None and sender_proc.poll() is None:
+            sender_proc.kill()
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
