@@ -526,6 +526,12 @@ def run(scenarios, out, n_demos=None, n_trials=None, params=None, processes=True
                'domain_id': domain, 'parameters': params.to_dict(), 'scenarios': {}}
     log(f'ROS_DOMAIN_ID={domain}, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST; nodes in '
         f'{"separate processes" if processes else "this process"}')
+    if not processes:
+        log('note: in one process the nodes share one interpreter lock; on a 2-core machine at '
+            f'these speeds (recording x{record_rtf:g}, trials '
+            f'{"unpaced" if eval_rtf <= 0 else f"x{eval_rtf:g}"}) the pose stream fell behind '
+            'and the results came out worse than with processes (docs/demo.md); lower '
+            '--record-rtf / --eval-rtf if they do')
     t_all = time.monotonic()
     for sc in scenarios:
         t = time.monotonic()
