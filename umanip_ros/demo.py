@@ -527,11 +527,11 @@ def run(scenarios, out, n_demos=None, n_trials=None, params=None, processes=True
     log(f'ROS_DOMAIN_ID={domain}, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST; nodes in '
         f'{"separate processes" if processes else "this process"}')
     if not processes:
-        log('note: in one process the nodes share one interpreter lock; on a 2-core machine at '
-            f'these speeds (recording x{record_rtf:g}, trials '
-            f'{"unpaced" if eval_rtf <= 0 else f"x{eval_rtf:g}"}) the pose stream fell behind '
-            'and the results came out worse than with processes (docs/demo.md); lower '
-            '--record-rtf / --eval-rtf if they do')
+        log('note: in one process the nodes share one interpreter lock; measured on a 2-core '
+            'machine with the defaults (recording x4, trials unpaced), the pose stream fell '
+            'behind and the results came out worse than with processes (docs/demo.md); this run: '
+            f'recording x{record_rtf:g}, trials '
+            f'{"unpaced" if eval_rtf <= 0 else f"x{eval_rtf:g}"} (--record-rtf, --eval-rtf)')
     t_all = time.monotonic()
     for sc in scenarios:
         t = time.monotonic()
