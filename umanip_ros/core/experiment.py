@@ -21,6 +21,7 @@ from umanip_ros.core.pipeline import curate
 from umanip_ros.core.pointmass import evaluate
 from umanip_ros.core.policy import MDNPolicy, load_policy
 from umanip_ros.core.teacher import generate_demonstrations
+from umanip_ros.core.trials import format_table as _format_table
 
 POLICIES = ('raw', 'paper', 'curated', 'mdn')
 
@@ -116,19 +117,4 @@ def run_scenario(scenario, out_dir, n_demos=None, n_trials=None, seed=None, para
 
 def format_table(results):
     """The results as a plain-text table, the paper's numbers beside ours."""
-    head = (f'{"scenario":15s} {"policy":8s} {"success":>8s} {"collis.":>8s} {"timeout":>8s} '
-            f'{"(stall)":>8s} {"paper":>6s}')
-    lines = [head, '-' * len(head)]
-    for name, entry in results['scenarios'].items():
-        paper = entry.get('paper_results') or {}
-        for policy in POLICIES:
-            r = entry['policies'][policy]
-            ref = paper.get(policy)
-            ref = f'{ref:6.0%}' if ref is not None else '     -'
-            lines.append(f'{name:15s} {policy:8s} {r["successes"]:>3d}/{r["trials"]:<4d} '
-                         f'{r["collisions"]:>8d} {r["timeouts"]:>8d} {r["stalls"]:>8d} {ref}')
-        pv = entry['paper_variant']
-        lines.append(f'{"":15s} clusters: {entry["clusters"]} (paper variant {pv["clusters"]}), '
-                     f'removed {entry["removed"]} of {entry["samples"]} samples '
-                     f'(paper variant {pv["removed"]})')
-    return '\n'.join(lines)
+    return _format_table(results, POLICIES)

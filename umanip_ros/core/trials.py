@@ -133,6 +133,9 @@ def format_table(results, policies=('raw', 'curated', 'mdn')):
             lines.append(f'{name:15s} {policy:8s} {r["successes"]:>3d}/{r["trials"]:<4d} '
                          f'{r["collisions"]:>8d} {r["timeouts"]:>8d} {r.get("stalls", 0):>8d} '
                          f'{ref}')
-        lines.append(f'{"":15s} clusters: {entry["clusters"]}, removed {entry["removed"]} of '
-                     f'{entry["samples"]} samples ({entry["demonstrations"]} demonstrations)')
+        pv = entry.get('paper_variant')   # the offline experiment runs Algorithm 1 as well
+        clusters = f'{entry["clusters"]}' + (f' (paper variant {pv["clusters"]})' if pv else '')
+        removed = f'{entry["removed"]}' + (f' (paper variant {pv["removed"]})' if pv else '')
+        lines.append(f'{"":15s} clusters: {clusters}, removed {removed} of {entry["samples"]} '
+                     f'samples ({entry["demonstrations"]} demonstrations)')
     return '\n'.join(lines)
