@@ -9,7 +9,10 @@ timer fell to 3-15 calls a second within seconds on this machine.  The fix upstr
 (ros2/rclpy#1547) is not in the Jazzy wheels.
 
 :class:`MultiThreadedExecutor` here skips the tasks that sit in its pool's queue, so a round with
-nothing new waits on the wait set as it should.  Everything else is rclpy's.
+nothing new waits on the wait set as it should, and gives a pool thread up to
+``HANDOVER_TIMEOUT_S`` to pick each new task up before the next round (without that the spinning
+thread, holding the interpreter lock, kept tasks waiting half the time).  Everything else is
+rclpy's.
 """
 
 import threading
