@@ -10,9 +10,9 @@ timer fell to 3-15 calls a second within seconds on this machine.  The fix upstr
 
 :class:`MultiThreadedExecutor` here skips the tasks that sit in its pool's queue, so a round with
 nothing new waits on the wait set as it should, and gives a pool thread up to
-``HANDOVER_TIMEOUT_S`` to pick each new task up before the next round (without that the spinning
-thread, holding the interpreter lock, kept tasks waiting half the time).  Everything else is
-rclpy's.
+``HANDOVER_TIMEOUT_S`` to pick each new task up before the next round (with the skipping alone,
+the spinning thread still held the interpreter lock and the test timer ran at 11-32 calls a
+second instead of 85-100).  Everything else is rclpy's.
 """
 
 import threading
