@@ -86,7 +86,7 @@ class Receiver:
     def __init__(self, node):
         from geometry_msgs.msg import Twist
 
-        from umanip_ros.core.bag_schema import COMMAND_TOPIC
+        from umanip_ros.core.data.schema import COMMAND_TOPIC
         from umanip_ros.nodes.teleop_relay import TWIST_TOPIC
 
         self.direct, self.relayed = {}, {}
@@ -109,7 +109,7 @@ class Sender:
         from geometry_msgs.msg import PoseStamped, Twist
         from std_srvs.srv import Trigger
 
-        from umanip_ros.core.bag_schema import POSE_TOPIC
+        from umanip_ros.core.data.schema import POSE_TOPIC
         from umanip_ros.nodes.teleop_relay import TWIST_TOPIC
 
         self.node = node
@@ -254,7 +254,7 @@ def main(argv=None):
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
-    from umanip_ros.core import bagio
+    from umanip_ros.core.data import bag_reader
 
     out = Path(tempfile.mkdtemp(prefix='umanip_bench_relay_'))
     relay = subprocess.Popen(
@@ -296,7 +296,7 @@ def main(argv=None):
         # can only work through a burst one input after another.
         gaps_us = np.diff(np.sort([receiver.direct[i] for i in both])) / 1e3
         lost_commands = n - sum(1 for i in sent if i in receiver.relayed)
-        streams = bagio.read_bag(out / SESSION / 'demo_000')
+        streams = bag_reader.read_bag(out / SESSION / 'demo_000')
         in_bag = set(np.rint(streams.commands[:, 0]).astype(np.int64).tolist())
         missing = [int(i) for i in sent if int(i) not in in_bag]
 

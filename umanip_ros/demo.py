@@ -28,7 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from umanip_ros.core import bagio, report
+from umanip_ros.core import report
+from umanip_ros.core.data import bag_reader
 from umanip_ros.core.config import CurationParams
 from umanip_ros.core.errors import ConfigError, UmanipError
 from umanip_ros.core.pointmass import evaluation_starts
@@ -370,7 +371,7 @@ def record_and_curate(scenario, out, n_demos, params, opts, log, progress):
             w = graph.watch
             graph.start('curator', data_root=str(out), bag_path='demos', output_dir='curated',
                         **_curator_params(params))
-        bags = bagio.find_bags([session])
+        bags = bag_reader.find_bags([session])
         log(f'{tag} recorded {len(bags)} demonstration bag(s) in {session}')
 
         log(f'{tag} calling /curator/resolve_conflicts on {session}')
@@ -386,8 +387,8 @@ def record_and_curate(scenario, out, n_demos, params, opts, log, progress):
         graph.close()
 
     log(f'{tag} training the mixture-density policy on the raw data')
-    dataset = bagio.read_dataset([session], tuple(params.state_names),
-                                 tuple(params.action_names))
+    dataset = bag_reader.read_dataset([session], tuple(params.state_names),
+                                      tuple(params.action_names))
     MDNPolicy(steps=params.policy_steps, random_state=params.random_state,
               progress=progress).fit(dataset.states, dataset.actions,
                                      state_names=dataset.state_names,

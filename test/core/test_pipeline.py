@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from umanip_ros import cli
-from umanip_ros.core import bagio
+from umanip_ros.core.data import bag_reader
 from umanip_ros.core.config import CurationParams
 from umanip_ros.core.errors import ConfigError
 from umanip_ros.core.experiment import format_table, run_scenario, write_demonstration_bags
@@ -50,7 +50,7 @@ def test_curate_writes_everything_and_leaves_the_input_alone(session, tmp_path):
         assert (out / name).stat().st_size > 10_000
     assert len(list(out.glob('density_cluster_*.png'))) == counts['conflict_clusters']
 
-    kept = bagio.read_dataset([out / 'bags'])
+    kept = bag_reader.read_dataset([out / 'bags'])
     assert len(kept) == counts['kept']
     policy = load_policy(out / 'policy')
     assert policy.predict(np.array([0.7, 0.0])).shape == (2,)
@@ -80,7 +80,7 @@ def test_cli_rejects_a_bad_parameter(session, tmp_path, capsys):
 def test_cli_generate_and_curate(tmp_path, capsys):
     assert cli.main(['generate', 'two_obstacles', '--out', str(tmp_path / 's'),
                      '--demos', '4']) == 0
-    assert len(bagio.find_bags([tmp_path / 's'])) == 4
+    assert len(bag_reader.find_bags([tmp_path / 's'])) == 4
     assert cli.main(['curate', str(tmp_path / 's'), '--out', str(tmp_path / 'c'),
                      '--variant', 'paper']) == 0
     out = capsys.readouterr()

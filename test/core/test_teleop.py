@@ -6,8 +6,8 @@ import time
 import numpy as np
 import pytest
 
-from umanip_ros.core import bagio
-from umanip_ros.core.bag_schema import POSE_TYPE, typestore
+from umanip_ros.core.data import bag_reader
+from umanip_ros.core.data.schema import POSE_TYPE, typestore
 from umanip_ros.core.control import clamp_twist, PolicyController, Watchdog
 from umanip_ros.core.errors import BagFormatError, ConfigError, DataError
 from umanip_ros.core.teleop import (
@@ -116,13 +116,13 @@ def test_session_writes_one_readable_bag_per_demonstration(tmp_path, storage):
     _record(session, 5, 2 * 10 ** 18)
     assert session.stop().done.result(timeout=10).path == tmp_path / 'sess' / 'demo_001'
     session.close()
-    bags = bagio.find_bags(tmp_path / 'sess')
+    bags = bag_reader.find_bags(tmp_path / 'sess')
     assert [b.name for b in bags] == ['demo_000', 'demo_001']
-    streams = bagio.read_bag(bags[0])
+    streams = bag_reader.read_bag(bags[0])
     assert len(streams.commands) == 20 and len(streams.poses) == 20
     np.testing.assert_allclose(streams.poses[:3, 0], [0.5, 0.501, 0.502])
     assert streams.storage == storage
-    assert len(bagio.read_dataset(tmp_path / 'sess').sources) == 2
+    assert len(bag_reader.read_dataset(tmp_path / 'sess').sources) == 2
     # Nothing is left behind in the folder of demonstrations in progress.
     assert not list((tmp_path / RECORDING_DIR / 'sess').iterdir())
 
@@ -139,9 +139,9 @@ def test_a_demonstration_in_progress_is_outside_the_session_until_it_stops(tmp_p
     while not (tmp_path / RECORDING_DIR / 's' / 'demo_001').is_dir():
         assert time.monotonic() < deadline
         time.sleep(0.01)
-    assert [b.name for b in bagio.find_bags(tmp_path / 's')] == ['demo_000']
+    assert [b.name for b in bag_reader.find_bags(tmp_path / 's')] == ['demo_000']
     assert session.close().done.result(timeout=10).name == 'demo_001'  # closed, kept on shutdown
-    assert [b.name for b in bagio.find_bags(tmp_path / 's')] == ['demo_000', 'demo_001']
+    assert [b.name for b in bag_reader.find_bags(tmp_path / 's')] == ['demo_000', 'demo_001']
 
 
 def test_discard_drops_the_demonstration_in_progress_or_else_the_last_one(tmp_path):
@@ -164,7 +164,7 @@ def test_discard_drops_the_demonstration_in_progress_or_else_the_last_one(tmp_pa
     assert session.recording == 'demo_000'
     session.close()
     assert not (tmp_path / RECORDING_DIR / 's' / 'demo_001').exists()
-    assert [b.name for b in bagio.find_bags(tmp_path / 's')] == ['demo_000']
+    assert [b.name for b in bag_reader.find_bags(tmp_path / 's')] == ['demo_000']
 
 
 def test_gestures_map_to_requests_and_a_session_continues_after_its_last_demo(tmp_path):
@@ -206,7 +206,7 @@ def test_a_failed_bag_loses_only_its_demonstration(tmp_path):
     _record(session, 2, 2 * 10 ** 18)
     assert session.stop().done.result(timeout=10).commands == 2
     session.close()
-    assert [b.name for b in bagio.find_bags(tmp_path / 's')] == ['demo_001']
+    assert [b.name for b in bag_reader.find_bags(tmp_path / 's')] == ['demo_001']
 
 
 def test_recorded_commands_are_the_bag_commands(tmp_path):
@@ -214,7 +214,7 @@ def test_recorded_commands_are_the_bag_commands(tmp_path):
     session.start()
     _record(session, 4, 10 ** 18, vx=0.07)
     session.close()
-    streams = bagio.read_bag(tmp_path / 's' / 'demo_000')
+    streams = bag_reader.read_bag(tmp_path / 's' / 'demo_000')
     np.testing.assert_allclose(streams.commands[:, 0], 0.07)
     assert streams.command_stamps_ns[0] == 10 ** 18 + MS
     assert streams.pose_stamps_ns[0] == 10 ** 18

@@ -14,7 +14,7 @@ from rclpy.qos import QoSProfile
 from std_srvs.srv import SetBool
 
 from umanip_ros.core import paths
-from umanip_ros.core.bag_schema import COMMAND_TOPIC, POSE_TOPIC
+from umanip_ros.core.data.schema import COMMAND_TOPIC, POSE_TOPIC
 from umanip_ros.core.control import clamp_twist
 from umanip_ros.core.policy import BCPolicy, load_policy
 from umanip_ros.nodes import convert

@@ -13,8 +13,9 @@ from geometry_msgs.msg import PoseStamped, Twist
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 
-from umanip_ros.core import bagio, paths
-from umanip_ros.core.bag_schema import COMMAND_TOPIC, POSE_TOPIC
+from umanip_ros.core import paths
+from umanip_ros.core.data import bag_writer
+from umanip_ros.core.data.schema import COMMAND_TOPIC, POSE_TOPIC
 from umanip_ros.core.errors import UmanipError
 from umanip_ros.nodes import convert
 from umanip_ros.nodes.replay import BagReplayer, DEFAULTS
@@ -31,8 +32,8 @@ def bag(tmp_path_factory):
     commands = np.zeros((len(stamps), 6))
     commands[:, 0] = 0.01 * np.arange(1, len(stamps) + 1)
     poses = np.array([[0.5, 0.1, 0.3, 1.0, 0.0, 0.0, 0.0], [0.6, 0.2, 0.3, 1.0, 0.0, 0.0, 0.0]])
-    return bagio.write_demonstration(tmp_path_factory.mktemp('bags') / 'demo_000', stamps,
-                                     poses, commands, pose_stamps_ns=T0 + POSE_MS * 10 ** 6)
+    return bag_writer.write_demonstration(tmp_path_factory.mktemp('bags') / 'demo_000', stamps,
+                                          poses, commands, pose_stamps_ns=T0 + POSE_MS * 10 ** 6)
 
 
 class Listener:

@@ -23,8 +23,9 @@ from rclpy.qos import QoSProfile
 from sensor_msgs.msg import Joy
 from std_srvs.srv import Trigger
 
-from umanip_ros.core import bagio, paths
-from umanip_ros.core.bag_schema import COMMAND_TOPIC, POSE_TOPIC
+from umanip_ros.core import paths
+from umanip_ros.core.data import bag_reader
+from umanip_ros.core.data.schema import COMMAND_TOPIC, POSE_TOPIC
 from umanip_ros.core.errors import BagFormatError, ConfigError
 from umanip_ros.core.teleop import RECORDING_DIR
 from umanip_ros.nodes import convert
@@ -210,14 +211,14 @@ def test_recording_holds_every_message_sent(relay_graph, tmp_path):
                    'the relay to receive every message')
     reply = probe.call('stop_demo')
     assert reply.success and 'demo_000 recorded' in reply.message, reply.message
-    streams = bagio.read_bag(tmp_path / 's' / 'demo_000')
+    streams = bag_reader.read_bag(tmp_path / 's' / 'demo_000')
     # Every pose sent, in order; every input relayed once and in order, the 100 Hz republish
     # repeating the latest one in between.
     np.testing.assert_allclose(streams.poses[:, 0], 0.5 + 0.001 * np.arange(n))
     relayed = _dedup([round(v, 6) for v in streams.commands[:, 0].tolist()])
     assert [v for v in relayed if v] == inputs
     assert f'{len(streams.commands)} commands, {n} poses' in reply.message
-    assert len(bagio.read_dataset(tmp_path / 's')) > 0
+    assert len(bag_reader.read_dataset(tmp_path / 's')) > 0
 
 
 def test_buttons_start_stop_and_discard(relay_graph, tmp_path):
@@ -239,7 +240,7 @@ def test_buttons_start_stop_and_discard(relay_graph, tmp_path):
     graph.wait_for(lambda: relay.session.recording is None, 5.0, 'the discard')
     graph.wait_for(lambda: not (tmp_path / RECORDING_DIR / 's' / 'demo_001').exists(), 10.0,
                    'the discarded bag to go')
-    assert [b.name for b in bagio.find_bags(tmp_path / 's')] == ['demo_000']
+    assert [b.name for b in bag_reader.find_bags(tmp_path / 's')] == ['demo_000']
 
 
 def test_services_refuse_what_cannot_be_done_and_bad_input_is_survived(relay_graph, tmp_path):
@@ -261,7 +262,7 @@ def test_services_refuse_what_cannot_be_done_and_bad_input_is_survived(relay_gra
     reply = probe.call('discard_demo')
     assert reply.success and 'demo_000 discarded' in reply.message
     with pytest.raises(BagFormatError):
-        bagio.find_bags(tmp_path / 's')          # nothing was kept
+        bag_reader.find_bags(tmp_path / 's')          # nothing was kept
 
 
 def test_launch_file_compiles(tmp_path):
@@ -306,16 +307,16 @@ def test_a_stop_by_signal_keeps_every_completed_demonstration(ros_graph, node_pr
     if sig == signal.SIGKILL:
         assert code == -signal.SIGKILL
         # Only the demonstration in progress is lost; it stays in the recording folder.
-        assert [b.name for b in bagio.find_bags(session)] == ['demo_000', 'demo_001']
+        assert [b.name for b in bag_reader.find_bags(session)] == ['demo_000', 'demo_001']
         assert (partial.is_dir() and not (partial / 'metadata.yaml').exists())
     else:
         assert code == 0, proc.read_log()
         # The open bag was closed with its metadata and joined the session.
-        assert [b.name for b in bagio.find_bags(session)] == ['demo_000', 'demo_001',
-                                                              'demo_002']
+        assert [b.name for b in bag_reader.find_bags(session)] == ['demo_000', 'demo_001',
+                                                                   'demo_002']
         assert not partial.exists()
-        assert len(bagio.read_bag(session / 'demo_002').poses) > 0
-    dataset = bagio.read_dataset(session)
-    assert dataset.n_episodes == len(bagio.find_bags(session))
-    for bag in bagio.find_bags(session)[:2]:
-        assert len(bagio.read_bag(bag).poses) == 15
+        assert len(bag_reader.read_bag(session / 'demo_002').poses) > 0
+    dataset = bag_reader.read_dataset(session)
+    assert dataset.n_episodes == len(bag_reader.find_bags(session))
+    for bag in bag_reader.find_bags(session)[:2]:
+        assert len(bag_reader.read_bag(bag).poses) == 15

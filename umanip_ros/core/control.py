@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from umanip_ros.core.bag_schema import (
+from umanip_ros.core.data.schema import (
     DEFAULT_ACTION, DEFAULT_STATE, field_columns, POSE_FIELDS, POSE_FRAME, TWIST_FIELDS)
 from umanip_ros.core.errors import ConfigError, DataError
 

@@ -15,7 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from umanip_ros.core import bagio, report
+from umanip_ros.core import report
+from umanip_ros.core.data import bag_reader, bag_writer
 from umanip_ros.core.config import CurationParams
 from umanip_ros.core.pipeline import curate
 from umanip_ros.core.pointmass import evaluate
@@ -47,8 +48,8 @@ def write_demonstration_bags(demos, scenario, session_dir, storage='mcap'):
         poses[:, 3:] = TOOL_DOWN
         commands = np.zeros((n, 6))
         commands[:, :2] = d.velocities
-        paths.append(bagio.write_demonstration(session_dir / f'demo_{i:03d}', stamps, poses,
-                                               commands, storage=storage))
+        paths.append(bag_writer.write_demonstration(session_dir / f'demo_{i:03d}', stamps, poses,
+                                                    commands, storage=storage))
         t0 = int(stamps[-1]) + 10 ** 9
     return paths
 
@@ -79,7 +80,8 @@ def run_scenario(scenario, out_dir, n_demos=None, n_trials=None, seed=None, para
                 'paper': load_policy(out / 'curated_paper' / 'policy'),
                 'curated': load_policy(curated_dir / 'policy')}
     log(f'[{scenario.name}] training the mixture-density policy on the raw data')
-    dataset = bagio.read_dataset([session], tuple(params.state_names), tuple(params.action_names))
+    dataset = bag_reader.read_dataset([session], tuple(params.state_names),
+                                      tuple(params.action_names))
     mdn = MDNPolicy(steps=params.policy_steps, random_state=params.random_state,
                     progress=progress).fit(dataset.states, dataset.actions)
     mdn.save(out / 'policy_mdn')

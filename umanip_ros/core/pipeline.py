@@ -14,7 +14,8 @@ It reads its inputs and never writes next to them; everything goes under ``out_d
 import time
 from pathlib import Path
 
-from umanip_ros.core import bagio, report
+from umanip_ros.core import report
+from umanip_ros.core.data import bag_reader, bag_writer
 from umanip_ros.core.config import CurationParams
 from umanip_ros.core.errors import ConfigError
 from umanip_ros.core.policy import BCPolicy
@@ -61,9 +62,9 @@ def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True,
 
     t = time.monotonic()
     paths = [paths] if isinstance(paths, (str, Path)) else list(paths)
-    bags = bagio.find_bags(paths)
-    dataset = bagio.read_dataset(bags, state_names=tuple(params.state_names),
-                                 action_names=tuple(params.action_names))
+    bags = bag_reader.find_bags(paths)
+    dataset = bag_reader.read_dataset(bags, state_names=tuple(params.state_names),
+                                      action_names=tuple(params.action_names))
     durations['read_s'] = time.monotonic() - t
     log(f'read {len(dataset)} samples in {dataset.n_episodes} demonstrations from '
         f'{len(bags)} bag(s)')
@@ -82,7 +83,7 @@ def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True,
         f'of {len(keep)} samples')
 
     t = time.monotonic()
-    curated_bags = bagio.write_curated(dataset, keep, out / 'bags')
+    curated_bags = bag_writer.write_curated(dataset, keep, out / 'bags')
     durations['write_bags_s'] = time.monotonic() - t
 
     t = time.monotonic()

@@ -33,10 +33,10 @@ import time
 
 import numpy as np
 
-from umanip_ros.core.bag_schema import (
+from umanip_ros.core.data.schema import (
     COMMAND_TOPIC, DEFAULT_STORAGE, field_columns, POSE_TOPIC, POSE_TYPE, storage_plugin,
     TWIST_FIELDS)
-from umanip_ros.core.bagio import DemoBagWriter
+from umanip_ros.core.data.bag_writer import DemoBagWriter
 from umanip_ros.core.control import (
     check_non_negative, check_positive, clamp_twist, Watchdog, ZERO_TWIST)
 from umanip_ros.core.errors import BagFormatError, ConfigError, DataError, UmanipError

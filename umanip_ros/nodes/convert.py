@@ -1,6 +1,6 @@
 """Message <-> numpy conversion: the one place that knows the message layouts.
 
-Vectors follow the bag schema's field order (``umanip_ros.core.bag_schema``): a twist is
+Vectors follow the bag schema's field order (``umanip_ros.core.data.schema``): a twist is
 ``(vx, vy, vz, wx, wy, wz)``, a pose ``(x, y, z, qx, qy, qz, qw)``.
 """
 

@@ -25,7 +25,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool
 
-from umanip_ros.core.bag_schema import COMMAND_TOPIC, POSE_TOPIC
+from umanip_ros.core.data.schema import COMMAND_TOPIC, POSE_TOPIC
 from umanip_ros.core.control import check_positive, PolicyController, ZERO_TWIST
 from umanip_ros.core.errors import ConfigError
 from umanip_ros.core.policy import load_policy

@@ -14,7 +14,7 @@ whose Python message package is installed can be replayed (the bag schema's
 like ``ros2 bag play``.  A topic whose type is not installed, or whose definition in the bag is
 not the ROS 2 Jazzy one, is skipped with a warning (an error if ``topics`` names it).  Every
 topic is published reliable with depth 10, which matches reliable and best-effort subscribers.
-Timing (:class:`umanip_ros.core.replay.Playback`) follows the bag's log times on the steady
+Timing (:class:`umanip_ros.core.data.replay.Playback`) follows the bag's log times on the steady
 clock of this machine; if the player falls behind by more than 20 ms (a busy machine), the rest
 of the playback is shifted later rather than sent in a burst, and a warning says so.  ``/clock``
 is not published.
@@ -35,7 +35,7 @@ from rclpy.task import Future
 
 from umanip_ros.core.control import check_non_negative
 from umanip_ros.core.errors import ConfigError, UmanipError
-from umanip_ros.core.replay import BagPlayback, Pacer, Playback
+from umanip_ros.core.data.replay import BagPlayback, Pacer, Playback
 from umanip_ros.nodes.run import run_node
 
 NODE_NAME = 'replay'

@@ -41,7 +41,7 @@ from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Joy
 from std_srvs.srv import Trigger
 
-from umanip_ros.core.bag_schema import (
+from umanip_ros.core.data.schema import (
     COMMAND_TOPIC, DEFAULT_STORAGE, POSE_FRAME, POSE_TOPIC, TWIST_FIELDS)
 from umanip_ros.core.control import check_positive
 from umanip_ros.core.errors import DataError, UmanipError

@@ -17,7 +17,7 @@ log time, and commands before the first or after the last pose are dropped.  Dem
 bag is one demonstration (the recorder writes one bag per demonstration), and inside a bag a gap of
 more than ``MAX_GAP_S`` = 0.5 s between two commands starts a new one.  Idle commands: the leading
 and trailing runs of all-zero commands of a demonstration (the teacher had not started yet or had
-let go) are not samples.  A curated bag (written by ``bagio.write_curated``) is marked in its
+let go) are not samples.  A curated bag (written by ``bag_writer.write_curated``) is marked in its
 ``metadata.yaml`` custom data with ``CURATED_KEY``; its command topic holds exactly the kept
 samples, so no command of it is dropped as idle.  Storage: MCAP by default, sqlite3 read and
 written too.

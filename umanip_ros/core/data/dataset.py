@@ -1,7 +1,8 @@
 """The demonstration dataset: aligned (state, action) samples split into demonstrations.
 
 This is what the bag reader produces and what the resolver, the policies and the report consume.
-It knows nothing of ROS messages; ``umanip_ros.core.bagio`` converts between bags and datasets.
+It knows nothing of ROS messages; ``bag_reader`` and ``bag_writer`` convert between bags and
+datasets.
 """
 
 from dataclasses import dataclass, field
@@ -24,7 +25,7 @@ class Dataset:
     stamps_ns : (N,) int64
         Log time of each command message in its bag.
     state_names, action_names : tuple of str
-        Which pose / twist fields the columns are (see ``bag_schema``).
+        Which pose / twist fields the columns are (see ``schema``).
     sources : list of str
         For each demonstration, the bag it came from (empty string when not from a bag).
     """

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from umanip_ros.core import bagio
-from umanip_ros.core.bag_schema import COMMAND_TOPIC, COMMAND_TYPE, POSE_TOPIC, typestore
+from umanip_ros.core.data import bag_writer
+from umanip_ros.core.data.schema import COMMAND_TOPIC, COMMAND_TYPE, POSE_TOPIC, typestore
 from umanip_ros.core.errors import BagFormatError, ConfigError
-from umanip_ros.core.replay import BagPlayback, check_rate, Pacer, Playback
+from umanip_ros.core.data.replay import BagPlayback, check_rate, Pacer, Playback
 
 T0 = 1_700_000_000 * 10 ** 9
 # Irregular command times (ms after T0) so that a schedule that ignores them shows.
@@ -21,8 +21,8 @@ def bag(tmp_path):
     commands = np.zeros((len(stamps), 6))
     commands[:, 0] = np.arange(len(stamps)) * 0.01
     poses = np.tile([0.5, 0.0, 0.3, 1.0, 0.0, 0.0, 0.0], (len(pose_stamps), 1))
-    return bagio.write_demonstration(tmp_path / 'demo_000', stamps, poses, commands,
-                                     pose_stamps_ns=pose_stamps)
+    return bag_writer.write_demonstration(tmp_path / 'demo_000', stamps, poses, commands,
+                                          pose_stamps_ns=pose_stamps)
 
 
 def test_messages_come_in_log_time_order_as_the_recorded_bytes(bag):
@@ -83,8 +83,8 @@ def test_bad_rate_and_bad_bags_are_refused_by_name(bag, tmp_path):
             check_rate(rate)
     with pytest.raises(BagFormatError, match='no such'):
         BagPlayback(tmp_path / 'missing')
-    bagio.write_demonstration(tmp_path / 'demo_001', [T0], [[0, 0, 0, 0, 0, 0, 1]],
-                              [[0] * 6])
+    bag_writer.write_demonstration(tmp_path / 'demo_001', [T0], [[0, 0, 0, 0, 0, 0, 1]],
+                                   [[0] * 6])
     with pytest.raises(BagFormatError, match='2 bags'):
         BagPlayback(tmp_path)
     broken = tmp_path / 'broken'

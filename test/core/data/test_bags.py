@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
-from umanip_ros.core import bag_schema, bagio
+from umanip_ros.core.data import bag_reader, bag_writer, schema
 from umanip_ros.core.errors import BagFormatError, ConfigError, DataError
 
 T0 = 1_700_000_000_000_000_000  # a realistic epoch log time: float64 cannot hold it to the ns
@@ -35,9 +35,9 @@ def _straight_demo(path, n=50, storage='mcap', t0=T0, offset=0.0):
     """A demonstration at 100 Hz: poses and commands logged together, x moving, no idle."""
     stamps = t0 + np.arange(n, dtype=np.int64) * 10 * MS
     x = offset + 0.01 * np.arange(n)
-    bagio.write_demonstration(path, stamps, _poses(x, -x), _commands(np.full(n, 0.1),
-                                                                     np.full(n, -0.1)),
-                              storage=storage)
+    bag_writer.write_demonstration(path, stamps, _poses(x, -x), _commands(np.full(n, 0.1),
+                                                                          np.full(n, -0.1)),
+                                   storage=storage)
     return stamps, x
 
 
@@ -47,7 +47,7 @@ def _tree_hash(folder):
 
 
 def _raw_messages(bag):
-    with AnyReader([bag], default_typestore=bag_schema.typestore()) as reader:
+    with AnyReader([bag], default_typestore=schema.typestore()) as reader:
         return [(c.topic, c.msgtype, t, bytes(d)) for c, t, d in reader.messages()]
 
 
@@ -64,12 +64,12 @@ def test_round_trip_interpolates_the_pose_at_each_command(tmp_path, storage):
     k = np.arange(n - 1)
     pose_x, pose_y = 0.001 * k ** 2, -0.002 * k
     vx, vy = 0.1 + 0.001 * np.arange(n), np.full(n, -0.05)
-    bag = bagio.write_demonstration(tmp_path / 'demo', stamps, _poses(pose_x, pose_y),
-                                    _commands(vx, vy), storage=storage,
-                                    pose_stamps_ns=pose_stamps)
-    assert (bag / f'demo{bag_schema.STORAGE_SUFFIXES[storage]}').is_file()
+    bag = bag_writer.write_demonstration(tmp_path / 'demo', stamps, _poses(pose_x, pose_y),
+                                         _commands(vx, vy), storage=storage,
+                                         pose_stamps_ns=pose_stamps)
+    assert (bag / f'demo{schema.STORAGE_SUFFIXES[storage]}').is_file()
 
-    ds = bagio.read_dataset(bag)
+    ds = bag_reader.read_dataset(bag)
 
     # Command 0 precedes the first pose and command n-1 follows the last: both dropped.
     j = np.arange(1, n - 1)
@@ -92,17 +92,17 @@ def test_a_gap_between_commands_starts_a_new_demonstration(tmp_path):
                                   1580 + np.arange(30) * 10]).astype(np.int64) * MS
     pose_stamps = T0 + np.arange(0, 1880, 10, dtype=np.int64) * MS
     x = np.linspace(0.0, 1.0, len(pose_stamps))
-    bag = bagio.write_demonstration(tmp_path / 'demo', stamps, _poses(x, 0 * x),
-                                    _commands(np.full(90, 0.1), np.zeros(90)),
-                                    pose_stamps_ns=pose_stamps)
-    ds = bagio.read_dataset(bag)
+    bag = bag_writer.write_demonstration(tmp_path / 'demo', stamps, _poses(x, 0 * x),
+                                         _commands(np.full(90, 0.1), np.zeros(90)),
+                                         pose_stamps_ns=pose_stamps)
+    ds = bag_reader.read_dataset(bag)
     np.testing.assert_array_equal(np.bincount(ds.episodes), [30, 60])
     np.testing.assert_array_equal(ds.stamps_ns, stamps)
     assert ds.sources == [str(bag.resolve())] * 2
-    assert bagio.read_dataset(bag, max_gap_s=1.0).n_episodes == 1
-    assert bagio.read_dataset(bag, max_gap_s=0.3).n_episodes == 3
+    assert bag_reader.read_dataset(bag, max_gap_s=1.0).n_episodes == 1
+    assert bag_reader.read_dataset(bag, max_gap_s=0.3).n_episodes == 3
     with pytest.raises(ConfigError, match='max_gap_s'):
-        bagio.read_dataset(bag, max_gap_s=0)
+        bag_reader.read_dataset(bag, max_gap_s=0)
 
 
 def test_leading_and_trailing_idle_commands_are_not_samples(tmp_path):
@@ -114,12 +114,12 @@ def test_leading_and_trailing_idle_commands_are_not_samples(tmp_path):
     vx[-7:] = 0.0     # let go
     cmd = _commands(vx, np.zeros(n))
     cmd[-7, 5] = 0.2  # only a rotation: the teacher still moves
-    bag = bagio.write_demonstration(tmp_path / 'demo', stamps, _poses(np.arange(n), 0),
-                                    cmd)
-    ds = bagio.read_dataset(bag)
+    bag = bag_writer.write_demonstration(tmp_path / 'demo', stamps, _poses(np.arange(n), 0),
+                                         cmd)
+    ds = bag_reader.read_dataset(bag)
     np.testing.assert_array_equal(ds.stamps_ns, stamps[5:n - 6])
     assert ds.actions[20 - 5, 0] == 0.0
-    assert len(bagio.read_dataset(bag, drop_idle=False)) == n
+    assert len(bag_reader.read_dataset(bag, drop_idle=False)) == n
 
 
 def test_a_session_folder_gives_one_demonstration_per_bag_in_sorted_order(tmp_path):
@@ -129,10 +129,11 @@ def test_a_session_folder_gives_one_demonstration_per_bag_in_sorted_order(tmp_pa
     _straight_demo(session / 'later' / 'demo_002', offset=2.0)
     (session / 'notes.txt').write_text('not a bag')
 
-    bags = bagio.find_bags([session, session / 'demo_000', session / 'demo_000' / 'metadata.yaml'])
+    bags = bag_reader.find_bags([session, session / 'demo_000',
+                                 session / 'demo_000' / 'metadata.yaml'])
     assert [b.name for b in bags] == ['demo_000', 'demo_001', 'demo_002']
 
-    ds = bagio.read_dataset(session)
+    ds = bag_reader.read_dataset(session)
     assert ds.n_episodes == 3
     np.testing.assert_array_equal(np.bincount(ds.episodes), [50, 50, 50])
     assert ds.sources == [str(b) for b in bags]
@@ -145,26 +146,27 @@ def test_any_pose_and_twist_fields_can_be_selected(tmp_path):
     n = 10
     stamps = T0 + np.arange(n, dtype=np.int64) * 10 * MS
     x = np.arange(n) * 0.1
-    bag = bagio.write_demonstration(tmp_path / 'demo', stamps, _poses(x, 2 * x, z=0.3),
-                                    _commands(np.full(n, 0.1), 0.0, wz=np.linspace(0.1, 1, n)))
-    ds = bagio.read_dataset(bag, state_names=('z', 'x', 'y'), action_names=['wz'])
+    commands = _commands(np.full(n, 0.1), 0.0, wz=np.linspace(0.1, 1, n))
+    bag = bag_writer.write_demonstration(tmp_path / 'demo', stamps, _poses(x, 2 * x, z=0.3),
+                                         commands)
+    ds = bag_reader.read_dataset(bag, state_names=('z', 'x', 'y'), action_names=['wz'])
     assert ds.states.shape == (n, 3) and ds.actions.shape == (n, 1)
     np.testing.assert_allclose(ds.states, np.column_stack([np.full(n, 0.3), x, 2 * x]))
     np.testing.assert_allclose(ds.actions[:, 0], np.linspace(0.1, 1, n))
     assert ds.state_names == ('z', 'x', 'y') and ds.action_names == ('wz',)
     with pytest.raises(ConfigError, match=r"state_names.*'qw'.*\('x', 'y', 'w'\)"):
-        bagio.read_dataset(bag, state_names=('x', 'y', 'w'))
+        bag_reader.read_dataset(bag, state_names=('x', 'y', 'w'))
     with pytest.raises(ConfigError, match='action_names.*vx'):
-        bagio.read_dataset(bag, action_names=())
+        bag_reader.read_dataset(bag, action_names=())
 
 
 def test_orientations_interpolate_across_a_quaternion_sign_flip(tmp_path):
     # q and -q are the same tool-down orientation; blending them naively would give zero.
     stamps = T0 + np.array([0, 5, 10], dtype=np.int64) * MS
     poses = np.array([[0, 0, 0.5, 1, 0, 0, 0], [0, 0, 0.5, -1, 0, 0, 0.]])
-    bag = bagio.write_demonstration(tmp_path / 'demo', stamps[[1]], poses,
-                                    _commands([0.1], [0.0]), pose_stamps_ns=stamps[[0, 2]])
-    ds = bagio.read_dataset(bag, state_names=('qx', 'qy', 'qz', 'qw', 'z'))
+    bag = bag_writer.write_demonstration(tmp_path / 'demo', stamps[[1]], poses,
+                                         _commands([0.1], [0.0]), pose_stamps_ns=stamps[[0, 2]])
+    ds = bag_reader.read_dataset(bag, state_names=('qx', 'qy', 'qz', 'qw', 'z'))
     np.testing.assert_allclose(np.abs(ds.states), [[1.0, 0.0, 0.0, 0.0, 0.5]])
 
 
@@ -173,9 +175,9 @@ def test_written_mcap_decodes_with_an_independent_reader(tmp_path):
     decoded = {}
     with open(tmp_path / 'demo' / 'demo.mcap', 'rb') as stream:
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])
-        for schema, channel, message, msg in reader.iter_decoded_messages():
-            decoded.setdefault(channel.topic, []).append((schema.name, message.log_time, msg))
-    twists, poses = decoded[bag_schema.COMMAND_TOPIC], decoded[bag_schema.POSE_TOPIC]
+        for mcap_schema, channel, message, msg in reader.iter_decoded_messages():
+            decoded.setdefault(channel.topic, []).append((mcap_schema.name, message.log_time, msg))
+    twists, poses = decoded[schema.COMMAND_TOPIC], decoded[schema.POSE_TOPIC]
     assert {s for s, _, _ in twists} == {'geometry_msgs/msg/Twist'}
     assert {s for s, _, _ in poses} == {'geometry_msgs/msg/PoseStamped'}
     assert [t for _, t, _ in twists] == stamps.tolist() == [t for _, t, _ in poses]
@@ -193,9 +195,9 @@ def test_written_mcap_decodes_with_an_independent_reader(tmp_path):
 
 
 def test_demo_bag_writer_writes_other_topics_and_refuses_misuse(tmp_path):
-    ts = bag_schema.typestore()
+    ts = schema.typestore()
     bool_msg = ts.types['std_msgs/msg/Bool'](data=True)
-    with bagio.DemoBagWriter(tmp_path / 'demo') as writer:
+    with bag_writer.DemoBagWriter(tmp_path / 'demo') as writer:
         threads = [threading.Thread(target=lambda k=k: [
             writer.write_command(T0 + (2 * i + k) * 10 * MS, [0.1, 0, 0, 0, 0, 0])
             for i in range(200)]) for k in range(2)]
@@ -214,19 +216,19 @@ def test_demo_bag_writer_writes_other_topics_and_refuses_misuse(tmp_path):
             writer.write_command(T0, [np.nan, 0, 0, 0, 0, 0])
         with pytest.raises(DataError, match='pose7'):
             writer.write_pose(T0, [0, 0, 0])
-        assert writer.counts[bag_schema.COMMAND_TOPIC] == 400
+        assert writer.counts[schema.COMMAND_TOPIC] == 400
     assert writer.closed
     with pytest.raises(BagFormatError, match='closed'):
         writer.write_command(T0, np.zeros(6))
-    ds = bagio.read_dataset(tmp_path / 'demo')
+    ds = bag_reader.read_dataset(tmp_path / 'demo')
     assert len(ds) == 400 and np.all(np.diff(ds.stamps_ns) == 10 * MS)
     np.testing.assert_allclose(ds.states[:, 0], (ds.stamps_ns - T0) / (4000 * MS))
     topics = [m[0] for m in _raw_messages(tmp_path / 'demo')]
     assert topics.count('/gripper/closed') == 2
     with pytest.raises(BagFormatError, match='exists already'):
-        bagio.DemoBagWriter(tmp_path / 'demo')
+        bag_writer.DemoBagWriter(tmp_path / 'demo')
     with pytest.raises(ConfigError, match='storage'):
-        bagio.DemoBagWriter(tmp_path / 'other', storage='rosbag1')
+        bag_writer.DemoBagWriter(tmp_path / 'other', storage='rosbag1')
 
 
 def test_a_sqlite3_writer_refuses_other_threads_clearly(tmp_path):
@@ -238,34 +240,35 @@ def test_a_sqlite3_writer_refuses_other_threads_clearly(tmp_path):
         except BagFormatError as err:
             errors.append(str(err))
 
-    with bagio.DemoBagWriter(tmp_path / 'demo', storage='sqlite3') as writer:
+    with bag_writer.DemoBagWriter(tmp_path / 'demo', storage='sqlite3') as writer:
         thread = threading.Thread(target=write)
         thread.start()
         thread.join()
         writer.write_pose(T0, [0, 0, 0.5, 1, 0, 0, 0])
         writer.write_command(T0, [0.1, 0, 0, 0, 0, 0])
     assert len(errors) == 1 and 'thread' in errors[0] and str(tmp_path / 'demo') in errors[0]
-    assert len(bagio.read_dataset(tmp_path / 'demo')) == 1
+    assert len(bag_reader.read_dataset(tmp_path / 'demo')) == 1
 
 
 def test_demo_bag_writer_keeps_what_was_recorded_when_an_error_ends_the_recording(tmp_path):
     with pytest.raises(RuntimeError):
-        with bagio.DemoBagWriter(tmp_path / 'demo') as writer:
+        with bag_writer.DemoBagWriter(tmp_path / 'demo') as writer:
             writer.write_pose(T0, [0, 0, 0.5, 1, 0, 0, 0])
             writer.write_command(T0, [0.1, 0, 0, 0, 0, 0])
             raise RuntimeError('the recorder node was stopped')
-    assert len(bagio.read_dataset(tmp_path / 'demo')) == 1
+    assert len(bag_reader.read_dataset(tmp_path / 'demo')) == 1
 
 
 # ------------------------------------------------------------------------------------------------
 # Bad input
 
 
-def _one_off_bag(path, pose_topic=bag_schema.POSE_TOPIC, command=(0.1, 0, 0, 0, 0, 0),
+def _one_off_bag(path, pose_topic=schema.POSE_TOPIC, command=(0.1, 0, 0, 0, 0, 0),
                  pose_type=None, frame_id='lbr_link_0'):
     """A two-message bag that can break the schema in one way."""
-    ts = bag_schema.typestore()
-    with bagio.DemoBagWriter(path, pose_topic='/unused' if pose_type else pose_topic) as writer:
+    ts = schema.typestore()
+    topic = '/unused' if pose_type else pose_topic
+    with bag_writer.DemoBagWriter(path, pose_topic=topic) as writer:
         if pose_type:
             point = ts.types['geometry_msgs/msg/Point']
             quat = ts.types['geometry_msgs/msg/Quaternion']
@@ -274,31 +277,31 @@ def _one_off_bag(path, pose_topic=bag_schema.POSE_TOPIC, command=(0.1, 0, 0, 0, 
             writer.write_message(pose_topic, pose_type, T0, msg)
         else:
             writer.write_pose(T0, [0, 0, 0.5, 1, 0, 0, 0], frame_id=frame_id)
-        vector3, twist = ts.types['geometry_msgs/msg/Vector3'], ts.types[bag_schema.COMMAND_TYPE]
+        vector3, twist = ts.types['geometry_msgs/msg/Vector3'], ts.types[schema.COMMAND_TYPE]
         msg = twist(linear=vector3(x=command[0], y=command[1], z=command[2]),
                     angular=vector3(x=command[3], y=command[4], z=command[5]))
-        writer.write_message(bag_schema.COMMAND_TOPIC, bag_schema.COMMAND_TYPE, T0, msg)
+        writer.write_message(schema.COMMAND_TOPIC, schema.COMMAND_TYPE, T0, msg)
     return path
 
 
 def test_a_missing_path_is_named(tmp_path):
     with pytest.raises(BagFormatError, match=f'{tmp_path / "nowhere"}: no such'):
-        bagio.read_dataset(tmp_path / 'nowhere')
+        bag_reader.read_dataset(tmp_path / 'nowhere')
     with pytest.raises(BagFormatError, match='no bags found'):
-        bagio.find_bags(tmp_path)
+        bag_reader.find_bags(tmp_path)
     with pytest.raises(BagFormatError, match='no such bag'):
-        bagio.read_bag(tmp_path / 'nowhere')
+        bag_reader.read_bag(tmp_path / 'nowhere')
 
 
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
 def test_a_corrupt_storage_file_is_named(tmp_path, storage):
     bag = tmp_path / 'demo'
     _straight_demo(bag, storage=storage)
-    storage_file = bag / f'demo{bag_schema.STORAGE_SUFFIXES[storage]}'
+    storage_file = bag / f'demo{schema.STORAGE_SUFFIXES[storage]}'
     storage_file.write_bytes(np.random.default_rng(0).bytes(4096))
     with pytest.raises(BagFormatError, match=f'{bag}: cannot read the bag.*'
                                              f'{"magic" if storage == "mcap" else "database"}'):
-        bagio.read_dataset(bag)
+        bag_reader.read_dataset(bag)
 
 
 def test_a_truncated_mcap_and_a_broken_metadata_file_are_named(tmp_path):
@@ -307,12 +310,12 @@ def test_a_truncated_mcap_and_a_broken_metadata_file_are_named(tmp_path):
     storage_file = bag / 'demo.mcap'
     storage_file.write_bytes(storage_file.read_bytes()[:1000])
     with pytest.raises(BagFormatError, match=f'{bag}: cannot read the bag'):
-        bagio.read_dataset(bag)
+        bag_reader.read_dataset(bag)
     other = tmp_path / 'other'
     _straight_demo(other)
     (other / 'metadata.yaml').write_text('rosbag2_bagfile_information: [\n : :\n')
     with pytest.raises(BagFormatError, match=f'{other}: cannot read the bag.*metadata.yaml'):
-        bagio.read_dataset(other)
+        bag_reader.read_dataset(other)
 
 
 def test_a_bag_without_metadata_is_refused_with_a_reindex_hint(tmp_path):
@@ -323,14 +326,14 @@ def test_a_bag_without_metadata_is_refused_with_a_reindex_hint(tmp_path):
     for path in (session, session / 'demo_001'):
         with pytest.raises(BagFormatError, match=f'{session / "demo_001"}: holds demo_001.mcap '
                                                  r'but no metadata.yaml.*ros2 bag reindex'):
-            bagio.read_dataset(path)
+            bag_reader.read_dataset(path)
 
 
 def test_an_empty_bag_is_refused(tmp_path):
-    with bagio.DemoBagWriter(tmp_path / 'demo'):
+    with bag_writer.DemoBagWriter(tmp_path / 'demo'):
         pass
     with pytest.raises(BagFormatError, match=f'{tmp_path / "demo"}: the bag is empty'):
-        bagio.read_dataset(tmp_path / 'demo')
+        bag_reader.read_dataset(tmp_path / 'demo')
 
 
 def test_a_missing_topic_is_named(tmp_path):
@@ -338,8 +341,8 @@ def test_a_missing_topic_is_named(tmp_path):
     with pytest.raises(BagFormatError,
                        match=f'{bag}: topic /lbr/state/pose is missing; expected '
                              'geometry_msgs/msg/PoseStamped'):
-        bagio.read_dataset(bag)
-    assert len(bagio.read_dataset(bag, pose_topic='/lbr/pose')) == 1
+        bag_reader.read_dataset(bag)
+    assert len(bag_reader.read_dataset(bag, pose_topic='/lbr/pose')) == 1
 
 
 def test_a_wrong_message_type_is_named(tmp_path):
@@ -347,27 +350,27 @@ def test_a_wrong_message_type_is_named(tmp_path):
     with pytest.raises(BagFormatError,
                        match=f'{bag}: topic /lbr/state/pose has type geometry_msgs/msg/Pose; '
                              'expected geometry_msgs/msg/PoseStamped'):
-        bagio.read_dataset(bag)
+        bag_reader.read_dataset(bag)
 
 
 def test_nan_values_are_named(tmp_path):
     bag = _one_off_bag(tmp_path / 'demo', command=(0.1, np.nan, 0, 0, 0, 0))
     with pytest.raises(BagFormatError,
                        match=f'{bag}: topic /lbr/command/twist: message 0 .*NaN.*vy'):
-        bagio.read_dataset(bag)
+        bag_reader.read_dataset(bag)
 
 
 def test_a_pose_in_another_frame_is_named(tmp_path):
     bag = _one_off_bag(tmp_path / 'demo', frame_id='world')
     with pytest.raises(BagFormatError, match=f"{bag}: topic /lbr/state/pose.*'world'.*lbr_link_0"):
-        bagio.read_dataset(bag)
-    assert len(bagio.read_dataset(bag, pose_frame=None)) == 1
+        bag_reader.read_dataset(bag)
+    assert len(bag_reader.read_dataset(bag, pose_frame=None)) == 1
 
 
 def test_no_samples_after_pairing_is_an_error(tmp_path):
     bag = _one_off_bag(tmp_path / 'idle', command=(0, 0, 0, 0, 0, 0))
     with pytest.raises(BagFormatError, match=f'{bag}: no samples after pairing'):
-        bagio.read_dataset(bag)
+        bag_reader.read_dataset(bag)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -376,14 +379,14 @@ def test_no_samples_after_pairing_is_an_error(tmp_path):
 
 def _session_for_curation(tmp_path):
     """Two bags (mcap, sqlite3), each with idle ends, a pause, and a joint-state topic."""
-    ts = bag_schema.typestore()
+    ts = schema.typestore()
     joint_state = ts.types['sensor_msgs/msg/JointState']
     header, stamp = ts.types['std_msgs/msg/Header'], ts.types['builtin_interfaces/msg/Time']
     rng = np.random.default_rng(3)
     session = tmp_path / 'session'
     for name, storage in (('demo_000', 'mcap'), ('demo_001', 'sqlite3')):
         n = 120
-        with bagio.DemoBagWriter(session / name, storage=storage) as writer:
+        with bag_writer.DemoBagWriter(session / name, storage=storage) as writer:
             for i in range(n):
                 t = T0 + i * 10 * MS
                 moving = 5 <= i < n - 5 and i != 60  # idle ends and one pause at i = 60
@@ -402,28 +405,28 @@ def _session_for_curation(tmp_path):
 def test_write_curated_keeps_only_kept_commands_and_copies_the_rest(tmp_path):
     session = _session_for_curation(tmp_path)
     before = _tree_hash(session)
-    ds = bagio.read_dataset(session)
+    ds = bag_reader.read_dataset(session)
     assert np.bincount(ds.episodes).tolist() == [110, 110]
     keep = np.ones(len(ds), bool)
     keep[ds.episodes == 0] = np.arange(110) >= 55  # what is left starts with the pause
     keep[np.flatnonzero(ds.episodes == 1)[20:90]] = False  # a 0.7 s hole splits demo_001
     keep[np.flatnonzero(ds.episodes == 1)[5]] = False
 
-    out = bagio.write_curated(ds, keep, tmp_path / 'curated')
+    out = bag_writer.write_curated(ds, keep, tmp_path / 'curated')
 
     assert [p.name for p in out] == ['demo_000', 'demo_001']
     assert (out[0] / 'demo_000.mcap').is_file() and (out[1] / 'demo_001.db3').is_file()
     assert _tree_hash(session) == before
-    for source, curated in zip(bagio.find_bags(session), out):
+    for source, curated in zip(bag_reader.find_bags(session), out):
         original, copied = _raw_messages(source), _raw_messages(curated)
-        commands = [m for m in copied if m[0] == bag_schema.COMMAND_TOPIC]
+        commands = [m for m in copied if m[0] == schema.COMMAND_TOPIC]
         kept = ds.stamps_ns[keep & (np.asarray(ds.sources)[ds.episodes] == str(source))]
         assert [m[2] for m in commands] == kept.tolist()
         assert set(commands) <= set(original)
-        assert ([m for m in copied if m[0] != bag_schema.COMMAND_TOPIC]
-                == [m for m in original if m[0] != bag_schema.COMMAND_TOPIC])
+        assert ([m for m in copied if m[0] != schema.COMMAND_TOPIC]
+                == [m for m in original if m[0] != schema.COMMAND_TOPIC])
 
-    again = bagio.read_dataset(tmp_path / 'curated')
+    again = bag_reader.read_dataset(tmp_path / 'curated')
     subset = ds.subset(keep)
     np.testing.assert_array_equal(again.stamps_ns, subset.stamps_ns)
     np.testing.assert_array_equal(again.states, subset.states)
@@ -437,13 +440,13 @@ def test_write_curated_refuses_existing_output_and_a_wrong_mask(tmp_path):
     session = tmp_path / 'session'
     _straight_demo(session / 'demo_000')
     _straight_demo(session / 'demo_001')
-    ds = bagio.read_dataset(session)
+    ds = bag_reader.read_dataset(session)
     out_dir = tmp_path / 'curated'
     (out_dir / 'demo_001').mkdir(parents=True)
     with pytest.raises(BagFormatError, match=f'{out_dir / "demo_001"}: exists already'):
-        bagio.write_curated(ds, np.ones(len(ds), bool), out_dir)
+        bag_writer.write_curated(ds, np.ones(len(ds), bool), out_dir)
     assert not (out_dir / 'demo_000').exists()  # checked before anything is written
     with pytest.raises(DataError, match=r'keep.*\(100,\)'):
-        bagio.write_curated(ds, np.ones(len(ds) - 1, bool), tmp_path / 'elsewhere')
+        bag_writer.write_curated(ds, np.ones(len(ds) - 1, bool), tmp_path / 'elsewhere')
     with pytest.raises(DataError, match='keep'):
-        bagio.write_curated(ds, np.ones(len(ds)), tmp_path / 'elsewhere')
+        bag_writer.write_curated(ds, np.ones(len(ds)), tmp_path / 'elsewhere')

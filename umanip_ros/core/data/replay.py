@@ -19,8 +19,8 @@ import math
 
 from rosbags.highlevel import AnyReader
 
-from umanip_ros.core import bagio
-from umanip_ros.core.bag_schema import typestore
+from umanip_ros.core.data import bag_reader
+from umanip_ros.core.data.schema import typestore
 from umanip_ros.core.errors import BagFormatError, ConfigError
 
 
@@ -76,7 +76,7 @@ class BagPlayback:
     """
 
     def __init__(self, path, topics=None):
-        bags = bagio.find_bags(path)
+        bags = bag_reader.find_bags(path)
         if len(bags) != 1:
             raise BagFormatError(f'{path}: holds {len(bags)} bags ({bags[0].name} .. '
                                  f'{bags[-1].name}); name one bag directory to replay')
@@ -86,7 +86,7 @@ class BagPlayback:
         try:
             with AnyReader([self.path], default_typestore=ts) as reader:
                 connections = list(reader.connections)
-        except bagio._READ_ERRORS as err:
+        except bag_reader.READ_ERRORS as err:
             raise BagFormatError(f'{self.path}: cannot read the bag ({err})') from err
         available = sorted({c.topic for c in connections})
         missing = [t for t in wanted if t not in available]
@@ -120,7 +120,7 @@ class BagPlayback:
                 conns = [c for c in reader.connections if c.topic in self._topic_set]
                 for conn, t_ns, data in reader.messages(connections=conns):
                     yield Message(int(t_ns), conn.topic, conn.msgtype, bytes(data))
-        except bagio._READ_ERRORS as err:
+        except bag_reader.READ_ERRORS as err:
             raise BagFormatError(f'{self.path}: cannot read the bag ({err})') from err
 
     def _first_and_last(self):

@@ -1,0 +1,1 @@
+"""Demonstration data: the bag schema, datasets, reading, writing and replaying bags (layer 1)."""

@@ -1,0 +1,386 @@
+"""Writing demonstration bags and curated bags (the schema of ``umanip_ros.core.data.schema``).
+
+``DemoBagWriter`` writes one demonstration incrementally (the recorder uses it while recording),
+``write_demonstration`` writes a whole one from arrays, and ``write_curated`` copies bags
+leaving out the command messages of removed samples.  Every bad input raises
+:class:`BagFormatError` naming the file and the topic.
+"""
+
+from collections import Counter
+import logging
+from pathlib import Path
+import shutil
+import struct
+import threading
+
+import numpy as np
+from rosbags.highlevel import AnyReader
+from rosbags.rosbag2 import Writer, WriterError
+from rosbags.serde import SerdeError
+from rosbags.typesys import TypesysError
+
+from umanip_ros.core.data.bag_reader import bag_info, METADATA, READ_ERRORS
+from umanip_ros.core.data.schema import (
+    COMMAND_TOPIC, COMMAND_TYPE, CURATED_KEY, DEFAULT_STORAGE, POSE_FRAME, POSE_TOPIC, POSE_TYPE,
+    storage_plugin, STORAGE_PLUGINS, typestore)
+from umanip_ros.core.errors import BagFormatError, DataError
+
+_LOG = logging.getLogger(__name__)
+
+
+def _vector(values, size, what):
+    v = np.asarray(values, dtype=np.float64).reshape(-1)
+    if v.shape != (size,) or not np.all(np.isfinite(v)):
+        raise DataError(f'{what}: expected {size} finite numbers, got {values!r}')
+    return v
+
+
+def _stamp(t_ns):
+    try:
+        t = int(t_ns)
+    except (TypeError, ValueError):
+        t = -1
+    if t < 0 or t != t_ns:
+        raise DataError(f't_ns: expected a non-negative integer log time in ns, got {t_ns!r}')
+    return t
+
+
+class DemoBagWriter:
+    """Writes one demonstration bag, message by message.
+
+    The bag follows ``schema``: commands on ``COMMAND_TOPIC``, poses on ``POSE_TOPIC`` (both
+    registered when the bag is opened), anything else through :meth:`write_message`.  The
+    ``t_ns`` of each call is the message's log time.  Use it as a context manager; leaving the
+    block closes the bag (``metadata.yaml`` is written) even when an exception ends it, so what
+    was recorded stays readable.  Threads: a lock serialises the write and close calls, so the
+    callbacks of a multi-threaded executor may share one MCAP writer; a sqlite3 writer must be
+    written and closed by the thread that created it (sqlite's rule; other threads get a
+    :class:`BagFormatError`).  One writer is one recording; after :meth:`close` every write
+    raises :class:`BagFormatError`.
+
+    Parameters
+    ----------
+    path : path
+        The bag directory to create; it must not exist.
+    storage : str
+        ``'mcap'`` (default) or ``'sqlite3'``.
+    command_topic, pose_topic : str
+        Topic names of the commands and poses.
+    """
+
+    def __init__(self, path, storage=DEFAULT_STORAGE, command_topic=COMMAND_TOPIC,
+                 pose_topic=POSE_TOPIC):
+        self.path = Path(path)
+        self.storage = storage
+        plugin = storage_plugin(storage)
+        if self.path.exists():
+            raise BagFormatError(f'{self.path}: exists already; a bag is written to a new path')
+        self._ts = typestore()
+        self._lock = threading.Lock()
+        self._owner = threading.get_ident() if storage == 'sqlite3' else None
+        self._connections = {}
+        self._counts = Counter()
+        self._writer = Writer(self.path, version=9, storage_plugin=plugin)
+        try:
+            self._writer.open()
+        except (WriterError, OSError) as err:
+            raise BagFormatError(f'{self.path}: cannot create the bag ({err})') from err
+        self._command_topic = command_topic
+        self._pose_topic = pose_topic
+        self._register(command_topic, COMMAND_TYPE)
+        self._register(pose_topic, POSE_TYPE)
+        twist, vector3 = self._ts.types[COMMAND_TYPE], self._ts.types['geometry_msgs/msg/Vector3']
+        self._make_twist = lambda v: twist(linear=vector3(x=v[0], y=v[1], z=v[2]),
+                                           angular=vector3(x=v[3], y=v[4], z=v[5]))
+        types = self._ts.types
+        header, stamp = types['std_msgs/msg/Header'], types['builtin_interfaces/msg/Time']
+        pose_stamped, pose = types[POSE_TYPE], types['geometry_msgs/msg/Pose']
+        point, quat = types['geometry_msgs/msg/Point'], types['geometry_msgs/msg/Quaternion']
+        self._make_pose = lambda t, v, frame: pose_stamped(
+            header=header(stamp=stamp(sec=t // 1_000_000_000, nanosec=t % 1_000_000_000),
+                          frame_id=frame),
+            pose=pose(position=point(x=v[0], y=v[1], z=v[2]),
+                      orientation=quat(x=v[3], y=v[4], z=v[5], w=v[6])))
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        self.close()
+        return False
+
+    @property
+    def closed(self):
+        """Whether :meth:`close` has finished the bag."""
+        return self._writer is None
+
+    @property
+    def counts(self):
+        """Messages written so far, by topic."""
+        return dict(self._counts)
+
+    def _register(self, topic, msgtype):
+        conn = self._connections.get(topic)
+        if conn is not None:
+            if conn.msgtype != msgtype:
+                raise BagFormatError(f'{self.path}: topic {topic} has type {conn.msgtype}; '
+                                     f'cannot write {msgtype} on it')
+            return conn
+        try:
+            conn = self._writer.add_connection(topic, msgtype, typestore=self._ts)
+        except (WriterError, TypesysError, KeyError) as err:
+            raise BagFormatError(f'{self.path}: cannot add topic {topic} of type {msgtype} '
+                                 f'({err}); expected a ROS 2 Jazzy message type') from err
+        self._connections[topic] = conn
+        return conn
+
+    def _check_thread(self):
+        if self._owner is not None and threading.get_ident() != self._owner:
+            raise BagFormatError(f'{self.path}: a sqlite3 bag must be written and closed by the '
+                                 'thread that created its writer; use MCAP storage to write '
+                                 'from several threads')
+
+    def _write(self, topic, msgtype, t, data):
+        self._check_thread()
+        with self._lock:
+            if self._writer is None:
+                raise BagFormatError(f'{self.path}: the bag is closed; cannot write on {topic}')
+            conn = self._register(topic, msgtype)
+            self._writer.write(conn, t, data)
+            self._counts[topic] += 1
+
+    def _serialize(self, msg, msgtype):
+        return self._ts.serialize_cdr(msg, msgtype)
+
+    def write_command(self, t_ns, twist6):
+        """Write a velocity command (``vx vy vz wx wy wz``) logged at ``t_ns``."""
+        self._command(_stamp(t_ns), _vector(twist6, 6, 'twist6').tolist())
+
+    def write_pose(self, t_ns, pose7, frame_id=POSE_FRAME):
+        """Write an end-effector pose (``x y z qx qy qz qw``), logged and stamped at ``t_ns``."""
+        self._pose(_stamp(t_ns), _vector(pose7, 7, 'pose7').tolist(), str(frame_id))
+
+    # The checked values go straight to these, so write_demonstration checks whole arrays once.
+    def _command(self, t, v):
+        self._write(self._command_topic, COMMAND_TYPE, t,
+                    self._serialize(self._make_twist(v), COMMAND_TYPE))
+
+    def _pose(self, t, v, frame_id):
+        self._write(self._pose_topic, POSE_TYPE, t,
+                    self._serialize(self._make_pose(t, v, frame_id), POSE_TYPE))
+
+    def write_message(self, topic, msgtype, t_ns, msg):
+        """Write any message: a typestore message object, or its CDR bytes as they came in.
+
+        The topic is registered on first use; it keeps the type it was registered with.
+        """
+        t = _stamp(t_ns)
+        registered = self._connections.get(topic)
+        if registered is not None and registered.msgtype != msgtype:
+            raise BagFormatError(f'{self.path}: topic {topic} has type {registered.msgtype}; '
+                                 f'cannot write {msgtype} on it')
+        if isinstance(msg, (bytes, bytearray, memoryview)):
+            data = bytes(msg)
+        else:
+            try:
+                data = self._serialize(msg, msgtype)
+            except (SerdeError, TypesysError, KeyError, AttributeError, struct.error) as err:
+                raise BagFormatError(f'{self.path}: cannot serialise the message for {topic} as '
+                                     f'{msgtype} ({err})') from err
+        self._write(topic, msgtype, t, data)
+
+    def close(self):
+        """Finish the bag and write ``metadata.yaml``; closing twice does nothing."""
+        self._check_thread()
+        with self._lock:
+            writer, self._writer = self._writer, None
+            if writer is not None:
+                try:
+                    writer.close()
+                except (WriterError, OSError) as err:
+                    raise BagFormatError(f'{self.path}: cannot close the bag ({err})') from err
+
+
+def write_demonstration(path, stamps_ns, poses, commands, storage=DEFAULT_STORAGE,
+                        pose_stamps_ns=None):
+    """Write a whole demonstration bag from arrays.
+
+    Parameters
+    ----------
+    path : path
+        The bag directory to create; it must not exist.
+    stamps_ns : (T,) int
+        Log times of the commands.
+    poses : (P, 7) float
+        ``x y z qx qy qz qw`` at ``pose_stamps_ns`` (default: at ``stamps_ns``, then P = T).
+    commands : (T, 6) float
+        ``vx vy vz wx wy wz`` at ``stamps_ns``.
+    storage : str
+        ``'mcap'`` or ``'sqlite3'``.
+    pose_stamps_ns : (P,) int, optional
+        Log times of the poses.
+
+    Returns
+    -------
+    pathlib.Path
+        The bag directory.
+    """
+    stamps = np.asarray(stamps_ns)
+    pose_stamps = stamps if pose_stamps_ns is None else np.asarray(pose_stamps_ns)
+    commands = np.asarray(commands, dtype=np.float64)
+    poses = np.asarray(poses, dtype=np.float64)
+    for name, arr, shape in (('stamps_ns', stamps, (len(commands),)),
+                             ('commands', commands, (len(stamps), 6)),
+                             ('pose_stamps_ns', pose_stamps, (len(poses),)),
+                             ('poses', poses, (len(pose_stamps), 7))):
+        if arr.shape != shape or not np.all(np.isfinite(arr)):
+            raise DataError(f'{name}: expected finite values of shape {shape}, got shape '
+                            f'{arr.shape}')
+    for name, arr in (('stamps_ns', stamps), ('pose_stamps_ns', pose_stamps)):
+        if arr.size and (not np.issubdtype(arr.dtype, np.integer) or arr.min() < 0):
+            raise DataError(f'{name}: expected non-negative integer ns, got dtype {arr.dtype}')
+    # Poses first at equal times, so a command never precedes the pose logged with it.
+    times = np.concatenate((pose_stamps, stamps)).astype(np.int64)
+    is_command = np.concatenate((np.zeros(len(pose_stamps), bool), np.ones(len(stamps), bool)))
+    rows = np.concatenate((np.arange(len(pose_stamps)), np.arange(len(stamps))))
+    order = np.lexsort((is_command, times))
+    command_rows, pose_rows = commands.tolist(), poses.tolist()
+    with DemoBagWriter(path, storage) as writer:
+        for t, command, row in zip(times[order].tolist(), is_command[order].tolist(),
+                                   rows[order].tolist()):
+            if command:
+                writer._command(t, command_rows[row])
+            else:
+                writer._pose(t, pose_rows[row], POSE_FRAME)
+    return Path(path)
+
+
+def _storage_of(path, info):
+    storage = str(info.get('storage_identifier', ''))
+    if storage not in STORAGE_PLUGINS:
+        raise BagFormatError(f'{path}: storage {storage!r} cannot be written; expected one of '
+                             f'{sorted(STORAGE_PLUGINS)}')
+    return storage
+
+
+def _copy_connection(writer, conn, ts):
+    ext = conn.ext
+    kwargs = {'serialization_format': ext.serialization_format,
+              'offered_qos_profiles': ext.offered_qos_profiles}
+    if conn.msgdef.data and conn.digest:
+        return writer.add_connection(conn.topic, conn.msgtype, msgdef=conn.msgdef.data,
+                                     rihs01=conn.digest, **kwargs)
+    # Old bags carry no definitions; the Jazzy typestore supplies them.
+    return writer.add_connection(conn.topic, conn.msgtype, typestore=ts, **kwargs)
+
+
+def write_curated(dataset, keep, out_dir, command_topic=COMMAND_TOPIC):
+    """Copy the dataset's bags, keeping only the kept samples on the command topic.
+
+    For each source bag, ``out_dir/<bag directory name>`` is written in the source's storage
+    format with every message of every topic copied unchanged (raw bytes, log times, topics,
+    types, QoS), except the command messages that are not kept samples: removed samples and
+    idle commands are left out.  The copy is marked curated (``schema.CURATED_KEY``), so
+    :func:`bag_reader.read_dataset` gives back exactly the kept samples.  The sources are only
+    read.
+
+    Parameters
+    ----------
+    dataset : Dataset
+        Read from bags with :func:`read_dataset` (``sources`` name the bags).
+    keep : (N,) bool
+        Which samples are kept.
+    out_dir : path
+        Folder for the curated bags (created if needed).
+    command_topic : str
+        The command topic the dataset was read from.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The curated bag directories, in the order of ``dataset.sources``.
+
+    Raises
+    ------
+    DataError
+        ``keep`` does not match the dataset.
+    BagFormatError
+        A source is not a bag, a target exists already, two sources share a name, or a bag no
+        longer holds the dataset's commands.
+    """
+    keep = np.asarray(keep)
+    if keep.dtype != bool or keep.shape != (len(dataset),):
+        raise DataError(f'keep: expected a boolean mask of shape ({len(dataset)},), got dtype '
+                        f'{keep.dtype} shape {keep.shape}')
+    sources = list(dict.fromkeys(dataset.sources))
+    if not sources or any(not s for s in sources):
+        raise BagFormatError('write_curated: every demonstration of the dataset must name its '
+                             'source bag (read it with read_dataset)')
+    out_dir = Path(out_dir)
+    targets = [out_dir / Path(s).name for s in sources]
+    names = Counter(t.name for t in targets)
+    if any(n > 1 for n in names.values()):
+        raise BagFormatError(f'{out_dir}: several source bags are named '
+                             f'{[n for n, c in names.items() if c > 1]}; curate them into '
+                             'separate folders')
+    for source, target in zip(sources, targets):
+        if not (Path(source) / METADATA).is_file():
+            raise BagFormatError(f'{source}: not a bag directory; expected {METADATA} in it')
+        if target.exists():
+            raise BagFormatError(f'{target}: exists already; refusing to overwrite a curated bag')
+    sample_source = np.asarray(dataset.sources, dtype=object)[dataset.episodes] \
+        if len(dataset) else np.zeros(0, dtype=object)
+    ts = typestore()
+    for source, target in zip(sources, targets):
+        kept = Counter(dataset.stamps_ns[keep & (sample_source == source)].tolist())
+        n_kept = sum(kept.values())
+        _write_curated_bag(Path(source), target, kept, command_topic, ts)
+        _LOG.info('%s: %d kept samples written to %s', source, n_kept, target)
+    return [t.resolve() for t in targets]
+
+
+def _write_curated_bag(source, target, kept, command_topic, ts):
+    info = bag_info(source)
+    storage = _storage_of(source, info)
+    custom = {str(k): str(v) for k, v in (info.get('custom_data') or {}).items()}
+    custom[CURATED_KEY] = 'true'
+    missing = Counter(kept)
+    writer = Writer(target, version=9, storage_plugin=storage_plugin(storage))
+    try:
+        writer.open()
+    except (WriterError, OSError) as err:
+        raise BagFormatError(f'{target}: cannot create the curated bag ({err})') from err
+    try:
+        with AnyReader([source], default_typestore=ts) as reader:
+            for key, value in custom.items():
+                writer.set_custom_data(key, value)
+            conns = {}
+            for conn in reader.connections:
+                key = (conn.topic, conn.msgtype, repr(conn.ext))
+                if key not in conns:
+                    conns[key] = _copy_connection(writer, conn, ts)
+            for conn, stamp, data in reader.messages():
+                if conn.topic == command_topic:
+                    if not missing[stamp]:
+                        continue
+                    missing[stamp] -= 1
+                writer.write(conns[(conn.topic, conn.msgtype, repr(conn.ext))], stamp, data)
+            left = +missing
+            if left:
+                raise BagFormatError(
+                    f'{source}: topic {command_topic} has no message at {sum(left.values())} '
+                    f'kept sample times (e.g. {min(left)} ns); expected the bag the dataset '
+                    'was read from, read with the same command_topic')
+        writer.close()
+    except BagFormatError:
+        _discard(writer, target)
+        raise
+    except (*READ_ERRORS, WriterError) as err:
+        _discard(writer, target)
+        raise BagFormatError(f'{source}: cannot copy the bag to {target} ({err})') from err
+
+
+def _discard(writer, target):
+    """Remove a curated bag that could not be finished (this module created it)."""
+    writer.abort()
+    shutil.rmtree(target, ignore_errors=True)
