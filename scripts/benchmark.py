@@ -25,7 +25,7 @@ import timeit
 
 def synthetic(n, seed=0):
     """Exactly ``n`` samples of scripted-teacher demonstrations (states, actions, episodes)."""
-    from umanip_ros.core.scenario import load_scenario
+    from umanip_ros.core.task.scenario import load_scenario
     from umanip_ros.core.teacher import generate_demonstrations, to_dataset
     scenario = load_scenario('one_obstacle')
     demos = max(2, n // 800)
@@ -56,7 +56,7 @@ def run_size(n, variant):
 def run_pipeline():
     from umanip_ros.core.experiment import write_demonstration_bags
     from umanip_ros.core.pipeline import curate
-    from umanip_ros.core.scenario import load_scenario
+    from umanip_ros.core.task.scenario import load_scenario
     from umanip_ros.core.teacher import generate_demonstrations
     scenario = load_scenario('one_obstacle')
     with tempfile.TemporaryDirectory() as tmp:

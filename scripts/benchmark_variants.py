@@ -21,7 +21,7 @@ def main():
     from umanip_ros.core.pointmass import evaluate
     from umanip_ros.core.policy import BCPolicy
     from umanip_ros.core.resolver import ConflictResolver
-    from umanip_ros.core.scenario import load_scenario
+    from umanip_ros.core.task.scenario import load_scenario
     from umanip_ros.core.teacher import generate_demonstrations, to_dataset
 
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])

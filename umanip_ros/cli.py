@@ -68,7 +68,7 @@ def cmd_curate(args):
 
 def cmd_generate(args):
     from umanip_ros.core.experiment import write_demonstration_bags
-    from umanip_ros.core.scenario import load_scenario
+    from umanip_ros.core.task.scenario import load_scenario
     from umanip_ros.core.teacher import generate_demonstrations
     scenario = load_scenario(args.scenario)
     out = Path(args.out)
@@ -82,7 +82,7 @@ def cmd_generate(args):
 
 
 def cmd_scenarios(_args):
-    from umanip_ros.core.scenario import list_scenarios, load_scenario
+    from umanip_ros.core.task.scenario import list_scenarios, load_scenario
     for name in list_scenarios():
         sc = load_scenario(name)
         log(f'{name:18s} {sc.demonstrations:3d} demos, routes {", ".join(sc.route_names)}')
@@ -93,7 +93,7 @@ def cmd_demo(args):
     if args.offline:
         return cmd_demo_offline(args)
     from umanip_ros import demo
-    from umanip_ros.core.scenario import load_scenario
+    from umanip_ros.core.task.scenario import load_scenario
     scenarios = [load_scenario(s) for s in (args.scenario or demo.DEFAULT_SCENARIOS)]
     out = demo.prepare_out(args.out, args.force)
     results = demo.run(scenarios, out, n_demos=args.demos, n_trials=args.trials,
@@ -111,7 +111,7 @@ def cmd_demo(args):
 def cmd_demo_offline(args):
     from umanip_ros.core.experiment import format_table, run_scenario
     from umanip_ros.core.report import write_json
-    from umanip_ros.core.scenario import load_scenario
+    from umanip_ros.core.task.scenario import load_scenario
     from umanip_ros.demo import prepare_out
     scenarios = [load_scenario(s) for s in (args.scenario or ['one_obstacle', 'two_obstacles'])]
     out = prepare_out(args.out, args.force)

@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from umanip_ros.core import iiwa7
 from umanip_ros.core.errors import ConfigError, DataError
-from umanip_ros.core.scenario import list_scenarios, load_scenario
+from umanip_ros.core.task.scenario import list_scenarios, load_scenario
 
 
 def _floats(text):

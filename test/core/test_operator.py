@@ -9,7 +9,7 @@ import pytest
 
 from umanip_ros.core import operator as op
 from umanip_ros.core.errors import UmanipError
-from umanip_ros.core.scenario import load_scenario
+from umanip_ros.core.task.scenario import load_scenario
 from umanip_ros.core.spacenav import ButtonGestures, SpaceMouse
 from umanip_ros.core.teacher import ScriptedTeacher
 

@@ -13,7 +13,7 @@ from umanip_ros.core.errors import ConfigError
 from umanip_ros.core.experiment import format_table, run_scenario, write_demonstration_bags
 from umanip_ros.core.pipeline import curate
 from umanip_ros.core.policy import load_policy
-from umanip_ros.core.scenario import load_scenario
+from umanip_ros.core.task.scenario import load_scenario
 from umanip_ros.core.teacher import generate_demonstrations
 
 SMALL = dict(uncertainty_steps=300, policy_steps=300)

@@ -9,7 +9,7 @@ import pytest
 
 from umanip_ros.core.errors import DataError
 from umanip_ros.core.pointmass import evaluate, evaluation_starts
-from umanip_ros.core.scenario import load_scenario
+from umanip_ros.core.task.scenario import load_scenario
 from umanip_ros.core.teacher import ScriptedTeacher, teacher_policy
 
 REPO = Path(__file__).resolve().parents[2]

@@ -9,7 +9,7 @@ from scipy.spatial.transform import Rotation
 
 from umanip_ros.core import iiwa7
 from umanip_ros.core.errors import ConfigError, DataError
-from umanip_ros.core.scenario import load_scenario
+from umanip_ros.core.task.scenario import load_scenario
 from umanip_ros.core.sim import (STYLUS_LENGTH, STYLUS_RADIUS, TABLE_GAP, BoxObstacle,
                                  CylinderObstacle, IiwaSim, obstacles_from_scenario)
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from umanip_ros.core.errors import ConfigError, UmanipError
-from umanip_ros.core.scenario import Route, load_scenario
+from umanip_ros.core.task.scenario import Route, load_scenario
 from umanip_ros.core.teacher import (ScriptedTeacher, generate_demonstrations, teacher_policy,
                                      to_dataset)
 

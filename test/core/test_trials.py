@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from umanip_ros.core.errors import DataError
-from umanip_ros.core.scenario import load_scenario
+from umanip_ros.core.task.scenario import load_scenario
 from umanip_ros.core.trials import Trial, format_table, summarize
 
 

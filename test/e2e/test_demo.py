@@ -16,7 +16,7 @@ import pytest
 
 from umanip_ros import demo
 from umanip_ros.core.errors import ConfigError
-from umanip_ros.core.scenario import load_scenario
+from umanip_ros.core.task.scenario import load_scenario
 
 SCENARIO = 'one_obstacle'
 DEMOS = 3

@@ -14,7 +14,7 @@ from umanip_ros.core.config import CurationParams
 from umanip_ros.core.errors import ConfigError
 from umanip_ros.core.experiment import write_demonstration_bags
 from umanip_ros.core.policy import load_policy
-from umanip_ros.core.scenario import load_scenario
+from umanip_ros.core.task.scenario import load_scenario
 from umanip_ros.core.teacher import generate_demonstrations
 from umanip_ros.nodes.curator import Curator
 

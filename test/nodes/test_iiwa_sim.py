@@ -24,7 +24,7 @@ from std_srvs.srv import Trigger
 
 from umanip_ros.core import iiwa7, paths
 from umanip_ros.core.errors import ConfigError
-from umanip_ros.core.scenario import load_scenario
+from umanip_ros.core.task.scenario import load_scenario
 from umanip_ros.nodes import convert
 from umanip_ros.nodes.ee_pose import EndEffectorPublisher
 from umanip_ros.nodes.iiwa_sim import IiwaSimulator

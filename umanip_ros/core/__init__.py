@@ -17,7 +17,7 @@ _EXPORTS = {
     'curate': 'umanip_ros.core.pipeline',
     'Dataset': 'umanip_ros.core.data.dataset',
     'read_dataset': 'umanip_ros.core.data.bag_reader',
-    'load_scenario': 'umanip_ros.core.scenario',
+    'load_scenario': 'umanip_ros.core.task.scenario',
     'UmanipError': 'umanip_ros.core.errors',
     'BagFormatError': 'umanip_ros.core.errors',
     'ConfigError': 'umanip_ros.core.errors',

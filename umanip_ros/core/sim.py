@@ -24,7 +24,7 @@ import pybullet
 
 from umanip_ros.core import iiwa7
 from umanip_ros.core.errors import ConfigError, DataError
-from umanip_ros.core.scenario import load_scenario
+from umanip_ros.core.task.scenario import load_scenario
 
 # Geometry of the world around the plane (m).  The stylus hangs STYLUS_LENGTH below the flange;
 # the table top lies TABLE_GAP below the flange's plane, obstacles rise from it to OBSTACLE_TOP
@@ -78,7 +78,7 @@ class Contact:
 
 
 def obstacles_from_scenario(scenario):
-    """The obstacles of a :class:`umanip_ros.core.scenario.Scenario` in metres.
+    """The obstacles of a :class:`umanip_ros.core.task.scenario.Scenario` in metres.
 
     Boxes stay boxes and circles become upright cylinders; the order is the scenario's, so
     ``obstacle_<i>`` in a :class:`Contact` is the scenario's ``obstacles[i]``.

@@ -36,7 +36,7 @@ from std_srvs.srv import Trigger
 
 from umanip_ros.core import iiwa7
 from umanip_ros.core.errors import ConfigError, UmanipError
-from umanip_ros.core.scenario import load_scenario
+from umanip_ros.core.task.scenario import load_scenario
 from umanip_ros.core.sim import IiwaSim
 from umanip_ros.nodes import convert
 from umanip_ros.nodes.run import run_node

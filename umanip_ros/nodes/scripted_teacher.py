@@ -32,7 +32,7 @@ from std_srvs.srv import Trigger
 
 from umanip_ros.core import operator as op
 from umanip_ros.core.errors import ConfigError
-from umanip_ros.core.scenario import load_scenario
+from umanip_ros.core.task.scenario import load_scenario
 from umanip_ros.core.spacenav import SpaceMouse
 from umanip_ros.core.teacher import ScriptedTeacher
 from umanip_ros.nodes import convert

@@ -10,10 +10,10 @@ import pytest
 import yaml
 
 from umanip_ros.core.errors import ConfigError
-from umanip_ros.core.scenario import (Box, Circle, EvaluationConfig, Scenario, TeacherConfig,
-                                      list_scenarios, load_scenario)
+from umanip_ros.core.task.scenario import (Box, Circle, EvaluationConfig, Scenario, TeacherConfig,
+                                           list_scenarios, load_scenario)
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 SHIPPED = sorted(p.stem for p in (REPO / 'config' / 'scenarios').glob('*.yaml'))
 
 

@@ -1,0 +1,1 @@
+"""The task: obstacle-avoidance scenarios (layout, routes, evaluation settings) (layer 1)."""
