@@ -10,9 +10,9 @@ import importlib
 _EXPORTS = {
     'ConflictResolver': 'umanip_ros.core.resolver',
     'AleatoricUncertainty': 'umanip_ros.core.uncertainty',
-    'BCPolicy': 'umanip_ros.core.policy',
-    'MDNPolicy': 'umanip_ros.core.policy',
-    'load_policy': 'umanip_ros.core.policy',
+    'BCPolicy': 'umanip_ros.core.policy.estimators',
+    'MDNPolicy': 'umanip_ros.core.policy.estimators',
+    'load_policy': 'umanip_ros.core.policy.io',
     'CurationParams': 'umanip_ros.core.config',
     'curate': 'umanip_ros.core.pipeline',
     'Dataset': 'umanip_ros.core.data.dataset',

@@ -31,7 +31,7 @@ from sklearn.cluster import DBSCAN
 from sklearn.neighbors import KernelDensity
 
 from umanip_ros.core.errors import ConfigError
-from umanip_ros.core.normalize import Normalizer, check_xy
+from umanip_ros.core.policy.normalize import Normalizer, check_xy
 from umanip_ros.core.uncertainty import AleatoricUncertainty
 
 VARIANTS = ('consistent', 'paper')

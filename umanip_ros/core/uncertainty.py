@@ -12,8 +12,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from umanip_ros.core import nets
-from umanip_ros.core.normalize import check_xy
+from umanip_ros.core.policy import nets
+from umanip_ros.core.policy.normalize import check_xy
 
 #: Keeps the NLL finite where the data happen to be exactly consistent.
 MIN_VARIANCE = 1e-4
@@ -37,7 +37,7 @@ class SplitNetwork(nn.Module):
 class AleatoricUncertainty:
     """Estimate the aleatoric uncertainty of every (state, action) sample.
 
-    Inputs are expected to be normalised already (see ``umanip_ros.core.normalize``): the
+    Inputs are expected to be normalised already (see ``umanip_ros.core.policy.normalize``): the
     uncertainty is a variance in the units of the actions it is given.
 
     Parameters

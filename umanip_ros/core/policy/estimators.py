@@ -7,24 +7,17 @@ inconsistent action choices it averages them (the failure the paper's curation r
 baseline that picks one mode without curation.  Each policy carries its own state and action
 normalisation and runs inference as a pure numpy forward pass with the normalisation folded into
 the first and last layers, cheap enough for a 1 kHz control loop and free of torch, so a robot
-node can load and run a saved policy without importing it.  A policy is saved as a directory with
-``config.json`` and ``weights.safetensors``; loading never executes code.
+node can load and run a saved policy without importing it.  Saving and loading (a directory with
+``config.json`` and ``weights.safetensors``) is :mod:`umanip_ros.core.policy.io`.
 """
 
-import json
 import math
 import os
 
 import numpy as np
-from safetensors import SafetensorError
-from safetensors.numpy import load_file, save_file
 
 from umanip_ros.core.errors import ConfigError, DataError, UmanipError
-from umanip_ros.core.normalize import check_xy, Normalizer
-
-FORMAT_VERSION = 1
-CONFIG_FILE = 'config.json'
-WEIGHTS_FILE = 'weights.safetensors'
+from umanip_ros.core.policy.normalize import check_xy, Normalizer
 
 
 class _Policy:
@@ -106,12 +99,12 @@ class _Policy:
         # policy torch-free (about a second less start-up for a control node, no torch needed).
         import torch
 
-        from umanip_ros.core import nets
+        from umanip_ros.core.policy import nets
 
         self._check_params()
         states, actions, _ = check_xy(states, actions)
-        self.state_names_ = _check_names(state_names, states.shape[1], 'state_names')
-        self.action_names_ = _check_names(action_names, actions.shape[1], 'action_names')
+        self.state_names_ = check_names(state_names, states.shape[1], 'state_names')
+        self.action_names_ = check_names(action_names, actions.shape[1], 'action_names')
         self.n_features_in_ = states.shape[1]
         self.n_actions_ = actions.shape[1]
         self.state_normalizer_ = Normalizer.fit_range(states)
@@ -122,8 +115,6 @@ class _Policy:
                          hidden=tuple(int(h) for h in self.hidden))
         tensors = (nets.to_tensor(self.state_normalizer_.transform(states)),
                    nets.to_tensor(self.action_normalizer_.transform(actions)))
-        # These networks are too small for intra-op parallelism to pay; with a second thread,
-        # torch spin-waits for a core, and on a busy 2-core machine a 3 s fit took over 60 s.
         loss_fn = self._loss_fn(model)
         if self.state_noise > 0:
             # Noise on the input states (not on the actions): the policy also sees states a
@@ -133,15 +124,10 @@ class _Policy:
 
             def loss_fn(s, a):
                 return clean_loss(s + noise * torch.randn(s.shape, generator=generator), a)
-        threads = torch.get_num_threads()
-        torch.set_num_threads(1)
-        try:
-            self.train_loss_ = nets.train(model.parameters(), loss_fn, tensors,
-                                          int(self.steps), batch_size=int(self.batch_size),
-                                          lr=float(self.lr), generator=generator,
-                                          progress=self.progress, label=self._label)
-        finally:
-            torch.set_num_threads(threads)
+        self.train_loss_ = nets.train(model.parameters(), loss_fn, tensors, int(self.steps),
+                                      batch_size=int(self.batch_size), lr=float(self.lr),
+                                      generator=generator, progress=self.progress,
+                                      label=self._label)
         model.eval()
         self.model_ = model
         with torch.no_grad():
@@ -196,23 +182,6 @@ class _Policy:
 
     # -- saving and loading -------------------------------------------------------------------
 
-    def _config(self):
-        params = self.get_params()
-        params.pop('progress')
-        params['hidden'] = [int(h) for h in params['hidden']]
-        return {
-            'format_version': FORMAT_VERSION,
-            'kind': self.kind,
-            'hyperparameters': params,
-            'n_states': int(self.n_features_in_),
-            'n_actions': int(self.n_actions_),
-            'state_names': None if self.state_names_ is None else list(self.state_names_),
-            'action_names': None if self.action_names_ is None else list(self.action_names_),
-            'state_normalizer': self.state_normalizer_.to_dict(),
-            'action_normalizer': self.action_normalizer_.to_dict(),
-            'train_loss': float(self.train_loss_),
-        }
-
     def _weight_shapes(self):
         widths = [self.n_features_in_, *(int(h) for h in self.hidden),
                   self._n_outputs(self.n_actions_)]
@@ -223,40 +192,17 @@ class _Policy:
         return shapes
 
     def save(self, path):
-        """Write the policy to the directory ``path`` (created, parents too; files overwritten).
-
-        Returns
-        -------
-        str
-            ``path``.
-        """
-        self._check_fitted()
-        path = os.fspath(path)
-        try:
-            os.makedirs(path, exist_ok=True)
-            # Each file is written beside its final name and renamed, so an interrupted save
-            # never leaves a half-written file in place of a good one.
-            weights_tmp = os.path.join(path, WEIGHTS_FILE + '.tmp')
-            save_file({k: np.ascontiguousarray(v) for k, v in self.weights_.items()},
-                      weights_tmp, metadata={'kind': self.kind,
-                                             'format_version': str(FORMAT_VERSION)})
-            os.replace(weights_tmp, os.path.join(path, WEIGHTS_FILE))
-            config_tmp = os.path.join(path, CONFIG_FILE + '.tmp')
-            with open(config_tmp, 'w', encoding='utf-8') as f:
-                # numpy scalars (e.g. random_state=np.int64(3)) are written as plain numbers.
-                json.dump(self._config(), f, indent=2, default=lambda v: v.item())
-                f.write('\n')
-            os.replace(config_tmp, os.path.join(path, CONFIG_FILE))
-        except OSError as e:
-            raise ConfigError(f'cannot save policy to {path}: {e}') from e
-        return path
+        """Write the policy to the directory ``path`` (see :func:`io.save_policy`)."""
+        from umanip_ros.core.policy import io
+        return io.save_policy(self, path)
 
     @classmethod
     def load(cls, path):
         """Read a policy saved by :meth:`save`; it must be of this class' kind."""
-        policy = load_policy(path)
+        from umanip_ros.core.policy import io
+        policy = io.load_policy(path)
         if not isinstance(policy, cls):
-            raise ConfigError(f'{os.path.join(os.fspath(path), CONFIG_FILE)}: kind is '
+            raise ConfigError(f'{os.path.join(os.fspath(path), io.CONFIG_FILE)}: kind is '
                               f'{policy.kind!r}, expected {cls.kind!r}')
         return policy
 
@@ -450,124 +396,7 @@ class MDNPolicy(_Policy):
         return weights, means, scales
 
 
-_KINDS = {cls.kind: cls for cls in (BCPolicy, MDNPolicy)}
-
-
-def load_policy(path):
-    """Read a policy directory written by ``save`` and return a :class:`BCPolicy` or
-    :class:`MDNPolicy`, ready to ``predict``.
-
-    Raises
-    ------
-    ConfigError
-        The directory, its ``config.json`` or its ``weights.safetensors`` is missing, unreadable
-        or inconsistent; the message names the path and what was wrong.
-    """
-    path = os.fspath(path)
-    config_path = os.path.join(path, CONFIG_FILE)
-    weights_path = os.path.join(path, WEIGHTS_FILE)
-    if not os.path.isdir(path):
-        raise ConfigError(f'{path}: no such policy directory (expected a directory with '
-                          f'{CONFIG_FILE} and {WEIGHTS_FILE})')
-    try:
-        with open(config_path, encoding='utf-8') as f:
-            config = json.load(f)
-    except FileNotFoundError as e:
-        raise ConfigError(f'{config_path}: missing, not a saved policy directory') from e
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise ConfigError(f'{config_path}: cannot read it as JSON: {e}') from e
-    policy = _policy_from_config(config, config_path)
-
-    try:
-        weights = load_file(weights_path)
-    except FileNotFoundError as e:
-        raise ConfigError(f'{weights_path}: missing') from e
-    except (OSError, SafetensorError) as e:
-        raise ConfigError(f'{weights_path}: not a readable safetensors file: {e}') from e
-    expected = policy._weight_shapes()
-    if set(weights) != set(expected):
-        raise ConfigError(f'{weights_path}: tensors {sorted(weights)} do not match the network '
-                          f'in {config_path}, which needs {sorted(expected)}')
-    for name, shape in expected.items():
-        w = weights[name]
-        if w.shape != shape:
-            raise ConfigError(f'{weights_path}: tensor {name!r} has shape {w.shape}, but '
-                              f'{config_path} needs {shape}')
-        if not np.issubdtype(w.dtype, np.floating) or not np.all(np.isfinite(w)):
-            raise ConfigError(f'{weights_path}: tensor {name!r} must hold finite floats')
-    policy._set_weights(weights)
-    return policy
-
-
-def _policy_from_config(config, config_path):
-    """Build an unfitted-but-configured policy from a parsed config.json, checking every field."""
-    def bad(what):
-        return ConfigError(f'{config_path}: {what}')
-
-    if not isinstance(config, dict):
-        raise bad(f'expected a JSON object, got {type(config).__name__}')
-    version = config.get('format_version')
-    if version != FORMAT_VERSION:
-        raise bad(f'format_version is {version!r}, this version of umanip_ros reads '
-                  f'{FORMAT_VERSION}')
-    kind = config.get('kind')
-    if kind not in _KINDS:
-        raise bad(f'unknown kind {kind!r}, expected one of {sorted(_KINDS)}')
-    cls = _KINDS[kind]
-    params = config.get('hyperparameters')
-    if not isinstance(params, dict):
-        raise bad('hyperparameters must be a JSON object')
-    # progress is a callable of the session that trained, never saved.
-    saved = set(cls._param_names) - {'progress'}
-    if set(params) != saved:
-        raise bad(f'hyperparameters for kind {kind!r} must be exactly {sorted(saved)}, got '
-                  f'{sorted(params)}')
-    if isinstance(params.get('hidden'), list):
-        params = dict(params, hidden=tuple(params['hidden']))
-    policy = cls(**params)
-    try:
-        policy._check_params()
-    except ConfigError as e:
-        raise bad(str(e)) from e
-
-    for key in ('n_states', 'n_actions'):
-        n = config.get(key)
-        if not isinstance(n, int) or isinstance(n, bool) or n < 1:
-            raise bad(f'{key} must be a positive integer, got {n!r}')
-    policy.n_features_in_ = config['n_states']
-    policy.n_actions_ = config['n_actions']
-    for key, n in (('state_names', policy.n_features_in_), ('action_names', policy.n_actions_)):
-        try:
-            setattr(policy, key + '_', _check_names(config.get(key), n, key))
-        except DataError as e:
-            raise bad(str(e)) from e
-    policy.state_normalizer_ = _normalizer(config.get('state_normalizer'),
-                                           policy.n_features_in_, 'state_normalizer', bad)
-    policy.action_normalizer_ = _normalizer(config.get('action_normalizer'),
-                                            policy.n_actions_, 'action_normalizer', bad)
-    loss = config.get('train_loss', float('nan'))
-    if not isinstance(loss, (int, float)) or isinstance(loss, bool):
-        raise bad(f'train_loss must be a number, got {loss!r}')
-    policy.train_loss_ = float(loss)
-    return policy
-
-
-def _normalizer(d, n, key, bad):
-    if not isinstance(d, dict) or set(d) != {'center', 'scale'}:
-        raise bad(f'{key} must be an object with "center" and "scale"')
-    try:
-        norm = Normalizer.from_dict(d)
-    except (TypeError, ValueError) as e:
-        raise bad(f'{key} must hold lists of numbers: {e}') from e
-    for name, arr in (('center', norm.center), ('scale', norm.scale)):
-        if arr.shape != (n,) or not np.all(np.isfinite(arr)):
-            raise bad(f'{key}.{name} must be {n} finite numbers, got {d[name]!r}')
-    if not np.all(norm.scale > 0):
-        raise bad(f'{key}.scale must be positive, got {d["scale"]!r}')
-    return norm
-
-
-def _check_names(names, n, what):
+def check_names(names, n, what):
     if names is None:
         return None
     if isinstance(names, str) or not all(isinstance(s, str) for s in names):

@@ -1,0 +1,185 @@
+"""Saving and loading policies: ``config.json`` plus ``weights.safetensors``, no pickle.
+
+A saved policy is a directory with its configuration (kind, hyperparameters, shapes, names and
+normalisers, as JSON) and its trained float32 weights (safetensors); loading checks every field
+against the network it describes and never executes code.
+"""
+
+import json
+import os
+
+import numpy as np
+from safetensors import SafetensorError
+from safetensors.numpy import load_file, save_file
+
+from umanip_ros.core.errors import ConfigError, DataError
+from umanip_ros.core.policy.estimators import BCPolicy, check_names, MDNPolicy
+from umanip_ros.core.policy.normalize import Normalizer
+
+FORMAT_VERSION = 1
+CONFIG_FILE = 'config.json'
+WEIGHTS_FILE = 'weights.safetensors'
+
+
+def policy_config(policy):
+    """What ``config.json`` holds: the kind, the hyperparameters, the shapes, the normalisers."""
+    params = policy.get_params()
+    params.pop('progress')
+    params['hidden'] = [int(h) for h in params['hidden']]
+    return {
+        'format_version': FORMAT_VERSION,
+        'kind': policy.kind,
+        'hyperparameters': params,
+        'n_states': int(policy.n_features_in_),
+        'n_actions': int(policy.n_actions_),
+        'state_names': None if policy.state_names_ is None else list(policy.state_names_),
+        'action_names': None if policy.action_names_ is None else list(policy.action_names_),
+        'state_normalizer': policy.state_normalizer_.to_dict(),
+        'action_normalizer': policy.action_normalizer_.to_dict(),
+        'train_loss': float(policy.train_loss_),
+    }
+
+
+def save_policy(policy, path):
+    """Write the policy to the directory ``path`` (created, parents too; files overwritten).
+
+    Returns
+    -------
+    str
+        ``path``.
+    """
+    policy._check_fitted()
+    path = os.fspath(path)
+    try:
+        os.makedirs(path, exist_ok=True)
+        # Each file is written beside its final name and renamed, so an interrupted save
+        # never leaves a half-written file in place of a good one.
+        weights_tmp = os.path.join(path, WEIGHTS_FILE + '.tmp')
+        save_file({k: np.ascontiguousarray(v) for k, v in policy.weights_.items()},
+                  weights_tmp, metadata={'kind': policy.kind,
+                                         'format_version': str(FORMAT_VERSION)})
+        os.replace(weights_tmp, os.path.join(path, WEIGHTS_FILE))
+        config_tmp = os.path.join(path, CONFIG_FILE + '.tmp')
+        with open(config_tmp, 'w', encoding='utf-8') as f:
+            # numpy scalars (e.g. random_state=np.int64(3)) are written as plain numbers.
+            json.dump(policy_config(policy), f, indent=2, default=lambda v: v.item())
+            f.write('\n')
+        os.replace(config_tmp, os.path.join(path, CONFIG_FILE))
+    except OSError as e:
+        raise ConfigError(f'cannot save policy to {path}: {e}') from e
+    return path
+
+
+def load_policy(path):
+    """Read a policy directory written by ``save`` and return a :class:`BCPolicy` or
+    :class:`MDNPolicy`, ready to ``predict``.
+
+    Raises
+    ------
+    ConfigError
+        The directory, its ``config.json`` or its ``weights.safetensors`` is missing, unreadable
+        or inconsistent; the message names the path and what was wrong.
+    """
+    path = os.fspath(path)
+    config_path = os.path.join(path, CONFIG_FILE)
+    weights_path = os.path.join(path, WEIGHTS_FILE)
+    if not os.path.isdir(path):
+        raise ConfigError(f'{path}: no such policy directory (expected a directory with '
+                          f'{CONFIG_FILE} and {WEIGHTS_FILE})')
+    try:
+        with open(config_path, encoding='utf-8') as f:
+            config = json.load(f)
+    except FileNotFoundError as e:
+        raise ConfigError(f'{config_path}: missing, not a saved policy directory') from e
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ConfigError(f'{config_path}: cannot read it as JSON: {e}') from e
+    policy = _policy_from_config(config, config_path)
+
+    try:
+        weights = load_file(weights_path)
+    except FileNotFoundError as e:
+        raise ConfigError(f'{weights_path}: missing') from e
+    except (OSError, SafetensorError) as e:
+        raise ConfigError(f'{weights_path}: not a readable safetensors file: {e}') from e
+    expected = policy._weight_shapes()
+    if set(weights) != set(expected):
+        raise ConfigError(f'{weights_path}: tensors {sorted(weights)} do not match the network '
+                          f'in {config_path}, which needs {sorted(expected)}')
+    for name, shape in expected.items():
+        w = weights[name]
+        if w.shape != shape:
+            raise ConfigError(f'{weights_path}: tensor {name!r} has shape {w.shape}, but '
+                              f'{config_path} needs {shape}')
+        if not np.issubdtype(w.dtype, np.floating) or not np.all(np.isfinite(w)):
+            raise ConfigError(f'{weights_path}: tensor {name!r} must hold finite floats')
+    policy._set_weights(weights)
+    return policy
+
+
+def _policy_from_config(config, config_path):
+    """Build an unfitted-but-configured policy from a parsed config.json, checking every field."""
+    def bad(what):
+        return ConfigError(f'{config_path}: {what}')
+
+    if not isinstance(config, dict):
+        raise bad(f'expected a JSON object, got {type(config).__name__}')
+    version = config.get('format_version')
+    if version != FORMAT_VERSION:
+        raise bad(f'format_version is {version!r}, this version of umanip_ros reads '
+                  f'{FORMAT_VERSION}')
+    kind = config.get('kind')
+    kinds = {cls.kind: cls for cls in (BCPolicy, MDNPolicy)}
+    if kind not in kinds:
+        raise bad(f'unknown kind {kind!r}, expected one of {sorted(kinds)}')
+    cls = kinds[kind]
+    params = config.get('hyperparameters')
+    if not isinstance(params, dict):
+        raise bad('hyperparameters must be a JSON object')
+    # progress is a callable of the session that trained, never saved.
+    saved = set(cls._param_names) - {'progress'}
+    if set(params) != saved:
+        raise bad(f'hyperparameters for kind {kind!r} must be exactly {sorted(saved)}, got '
+                  f'{sorted(params)}')
+    if isinstance(params.get('hidden'), list):
+        params = dict(params, hidden=tuple(params['hidden']))
+    policy = cls(**params)
+    try:
+        policy._check_params()
+    except ConfigError as e:
+        raise bad(str(e)) from e
+
+    for key in ('n_states', 'n_actions'):
+        n = config.get(key)
+        if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+            raise bad(f'{key} must be a positive integer, got {n!r}')
+    policy.n_features_in_ = config['n_states']
+    policy.n_actions_ = config['n_actions']
+    for key, n in (('state_names', policy.n_features_in_), ('action_names', policy.n_actions_)):
+        try:
+            setattr(policy, key + '_', check_names(config.get(key), n, key))
+        except DataError as e:
+            raise bad(str(e)) from e
+    policy.state_normalizer_ = _normalizer(config.get('state_normalizer'),
+                                           policy.n_features_in_, 'state_normalizer', bad)
+    policy.action_normalizer_ = _normalizer(config.get('action_normalizer'),
+                                            policy.n_actions_, 'action_normalizer', bad)
+    loss = config.get('train_loss', float('nan'))
+    if not isinstance(loss, (int, float)) or isinstance(loss, bool):
+        raise bad(f'train_loss must be a number, got {loss!r}')
+    policy.train_loss_ = float(loss)
+    return policy
+
+
+def _normalizer(d, n, key, bad):
+    if not isinstance(d, dict) or set(d) != {'center', 'scale'}:
+        raise bad(f'{key} must be an object with "center" and "scale"')
+    try:
+        norm = Normalizer.from_dict(d)
+    except (TypeError, ValueError) as e:
+        raise bad(f'{key} must hold lists of numbers: {e}') from e
+    for name, arr in (('center', norm.center), ('scale', norm.scale)):
+        if arr.shape != (n,) or not np.all(np.isfinite(arr)):
+            raise bad(f'{key}.{name} must be {n} finite numbers, got {d[name]!r}')
+    if not np.all(norm.scale > 0):
+        raise bad(f'{key}.scale must be positive, got {d["scale"]!r}')
+    return norm
