@@ -38,7 +38,7 @@ def synthetic(n, seed=0):
 
 def run_size(n, variant):
     from umanip_ros.core.policy import BCPolicy
-    from umanip_ros.core.resolver import ConflictResolver
+    from umanip_ros.core.curation.resolver import ConflictResolver
     s, a, e = synthetic(n)
     t0 = time.perf_counter()
     res = ConflictResolver(variant=variant).fit(s, a, e)
@@ -55,7 +55,7 @@ def run_size(n, variant):
 
 def run_pipeline():
     from umanip_ros.core.experiment import write_demonstration_bags
-    from umanip_ros.core.pipeline import curate
+    from umanip_ros.core.curation.pipeline import curate
     from umanip_ros.core.task.scenario import load_scenario
     from umanip_ros.core.teacher import generate_demonstrations
     scenario = load_scenario('one_obstacle')

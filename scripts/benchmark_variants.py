@@ -20,7 +20,7 @@ def main():
     sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     from umanip_ros.core.pointmass import evaluate
     from umanip_ros.core.policy import BCPolicy
-    from umanip_ros.core.resolver import ConflictResolver
+    from umanip_ros.core.curation.resolver import ConflictResolver
     from umanip_ros.core.task.scenario import load_scenario
     from umanip_ros.core.teacher import generate_demonstrations, to_dataset
 

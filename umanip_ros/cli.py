@@ -10,9 +10,8 @@ import sys
 import time
 from pathlib import Path
 
-from umanip_ros.core.config import CurationParams
+from umanip_ros.core.curation.params import CurationParams, VARIANTS
 from umanip_ros.core.errors import UmanipError
-from umanip_ros.core.resolver import VARIANTS
 
 
 class ProgressPrinter:
@@ -57,7 +56,7 @@ def _params(args):
 
 
 def cmd_curate(args):
-    from umanip_ros.core.pipeline import curate
+    from umanip_ros.core.curation.pipeline import curate
     summary = curate(args.inputs, args.out, _params(args), progress=ProgressPrinter(), log=log)
     c = summary['counts']
     log(f'{c["conflict_clusters"]} conflict cluster(s), removed {c["removed"]} of '
@@ -110,7 +109,7 @@ def cmd_demo(args):
 
 def cmd_demo_offline(args):
     from umanip_ros.core.experiment import format_table, run_scenario
-    from umanip_ros.core.report import write_json
+    from umanip_ros.core.curation.report import write_json
     from umanip_ros.core.task.scenario import load_scenario
     from umanip_ros.demo import prepare_out
     scenarios = [load_scenario(s) for s in (args.scenario or ['one_obstacle', 'two_obstacles'])]

@@ -28,9 +28,9 @@ from pathlib import Path
 
 import numpy as np
 
-from umanip_ros.core import report
+from umanip_ros.core.curation import plots, report
 from umanip_ros.core.data import bag_reader
-from umanip_ros.core.config import CurationParams
+from umanip_ros.core.curation.params import CurationParams
 from umanip_ros.core.errors import ConfigError, UmanipError
 from umanip_ros.core.pointmass import evaluation_starts
 from umanip_ros.core.policy import MDNPolicy
@@ -543,7 +543,7 @@ def run(scenarios, out, n_demos=None, n_trials=None, params=None, processes=True
                                                     progress)
         t_record = time.monotonic() - t
         evaluations, rtf = evaluate_policies(sc, sc_out, models, n_trials, opts, log)
-        plot = report.plot_trials(sc_out / 'trials.png', sc, evaluations)
+        plot = plots.plot_trials(sc_out / 'trials.png', sc, evaluations)
         results['scenarios'][sc.name] = {
             'clusters': summary['conflict_clusters'],
             'removed': summary['removed'],

@@ -10,7 +10,7 @@ from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
 from umanip_ros.core import paths
-from umanip_ros.core.config import CurationParams
+from umanip_ros.core.curation.params import CurationParams
 from umanip_ros.core.errors import ConfigError
 from umanip_ros.core.experiment import write_demonstration_bags
 from umanip_ros.core.policy import load_policy

@@ -8,13 +8,13 @@ pay for importing torch and scikit-learn.
 import importlib
 
 _EXPORTS = {
-    'ConflictResolver': 'umanip_ros.core.resolver',
-    'AleatoricUncertainty': 'umanip_ros.core.uncertainty',
+    'ConflictResolver': 'umanip_ros.core.curation.resolver',
+    'AleatoricUncertainty': 'umanip_ros.core.curation.uncertainty',
     'BCPolicy': 'umanip_ros.core.policy.estimators',
     'MDNPolicy': 'umanip_ros.core.policy.estimators',
     'load_policy': 'umanip_ros.core.policy.io',
-    'CurationParams': 'umanip_ros.core.config',
-    'curate': 'umanip_ros.core.pipeline',
+    'CurationParams': 'umanip_ros.core.curation.params',
+    'curate': 'umanip_ros.core.curation.pipeline',
     'Dataset': 'umanip_ros.core.data.dataset',
     'read_dataset': 'umanip_ros.core.data.bag_reader',
     'load_scenario': 'umanip_ros.core.task.scenario',

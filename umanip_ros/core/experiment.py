@@ -15,10 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from umanip_ros.core import report
+from umanip_ros.core.curation import plots
 from umanip_ros.core.data import bag_reader, bag_writer
-from umanip_ros.core.config import CurationParams
-from umanip_ros.core.pipeline import curate
+from umanip_ros.core.curation.params import CurationParams
+from umanip_ros.core.curation.pipeline import curate
 from umanip_ros.core.pointmass import evaluate
 from umanip_ros.core.policy import MDNPolicy, load_policy
 from umanip_ros.core.teacher import generate_demonstrations
@@ -94,7 +94,7 @@ def run_scenario(scenario, out_dir, n_demos=None, n_trials=None, seed=None, para
         for k, outcome in enumerate(result.outcomes):
             stall = ' (stalled)' if result.stalled[k] else ''
             log(f'[{scenario.name}] {name:8s} trial {k + 1:2d}/{result.trials}: {outcome}{stall}')
-    plot = report.plot_trials(out / 'trials.png', scenario, evaluations)
+    plot = plots.plot_trials(out / 'trials.png', scenario, evaluations)
 
     s = summaries['consistent']['counts']
     entry = {

@@ -3,7 +3,8 @@
 A call of ``/curator/resolve_conflicts`` (std_srvs/Trigger) curates the bag or session folder
 named by the ``bag_path`` parameter with the hyperparameters of the node's parameters (tau, m,
 r, bandwidth, variant, ...; defaults in ``config/curator.yaml``, equal to
-:class:`umanip_ros.core.config.CurationParams`) through :func:`umanip_ros.core.pipeline.curate`.
+:class:`umanip_ros.core.curation.params.CurationParams`) through
+:func:`umanip_ros.core.curation.pipeline.curate`.
 Each call writes into a new folder ``<output_dir>/<bag name>_<YYYYmmdd_HHMMSS>``: the curated
 bags, ``report.json``, the plots and the retrained policy; the input is only read.  The response
 carries ``success`` and a JSON ``message`` with the clusters, the samples removed, the output
@@ -34,9 +35,10 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
-from umanip_ros.core.config import CurationParams
+from umanip_ros.core.curation.params import CurationParams
 from umanip_ros.core.errors import ConfigError, UmanipError
-from umanip_ros.core.pipeline import curate
+from umanip_ros.core.curation import report
+from umanip_ros.core.curation.pipeline import curate
 from umanip_ros.nodes.executor import MultiThreadedExecutor
 from umanip_ros.nodes.run import run_node
 
@@ -168,7 +170,7 @@ class Curator(Node):
 
         try:
             summary = curate([bag], out, params, progress=progress, log=logger.info)
-            result['summary'] = response_summary(summary, bag, out)
+            result['summary'] = report.reply_summary(summary, bag, out)
         except UmanipError as err:
             result['error'] = str(err)
         except Exception as err:
@@ -181,25 +183,6 @@ class Curator(Node):
         response.message = reason
         self.get_logger().warning(f'~/resolve_conflicts: {reason}')
         return response
-
-
-def response_summary(summary, bag, out):
-    """What ``~/resolve_conflicts`` answers: the essentials of the pipeline's report."""
-    counts = summary['counts']
-    return {
-        'bag_path': str(bag),
-        'output_dir': str(out),
-        'samples': counts['samples'],
-        'demonstrations': counts['demonstrations'],
-        'removed': counts['removed'],
-        'kept': counts['kept'],
-        'conflict_clusters': counts['conflict_clusters'],
-        'clusters': summary['clusters'],
-        'removed_per_demonstration': summary['removed_per_demonstration'],
-        'policy': summary['outputs']['policy'],
-        'outputs': summary['outputs'],
-        'durations': summary['durations'],
-    }
 
 
 def _spin_threads(node):

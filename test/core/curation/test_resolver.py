@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from umanip_ros.core.errors import ConfigError, DataError
-from umanip_ros.core.resolver import (
+from umanip_ros.core.curation.resolver import (
     ConflictResolver, branch_span, cluster_uncertain, episode_choices, find_action_choices,
     mean_nn_distance, outside_choice, select_uncertain, visit_order,
 )

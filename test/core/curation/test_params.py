@@ -4,7 +4,7 @@ import pytest
 import yaml
 
 from umanip_ros.core import paths
-from umanip_ros.core.config import CurationParams
+from umanip_ros.core.curation.params import CurationParams
 from umanip_ros.core.errors import ConfigError
 
 

@@ -30,11 +30,10 @@ from scipy.spatial import cKDTree
 from sklearn.cluster import DBSCAN
 from sklearn.neighbors import KernelDensity
 
+from umanip_ros.core.curation.params import VARIANTS
 from umanip_ros.core.errors import ConfigError
 from umanip_ros.core.policy.normalize import Normalizer, check_xy
-from umanip_ros.core.uncertainty import AleatoricUncertainty
-
-VARIANTS = ('consistent', 'paper')
+from umanip_ros.core.curation.uncertainty import AleatoricUncertainty
 
 
 @dataclass

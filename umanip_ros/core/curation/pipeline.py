@@ -14,12 +14,12 @@ It reads its inputs and never writes next to them; everything goes under ``out_d
 import time
 from pathlib import Path
 
-from umanip_ros.core import report
+from umanip_ros.core.curation import plots, report
 from umanip_ros.core.data import bag_reader, bag_writer
-from umanip_ros.core.config import CurationParams
+from umanip_ros.core.curation.params import CurationParams
 from umanip_ros.core.errors import ConfigError
 from umanip_ros.core.policy import BCPolicy
-from umanip_ros.core.resolver import ConflictResolver
+from umanip_ros.core.curation.resolver import ConflictResolver
 
 
 def prepare_output(out_dir, inputs):
@@ -107,8 +107,8 @@ def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True,
     outputs = {'bags': [str(p) for p in curated_bags], 'policy': str(out / 'policy')}
     if train_raw:
         outputs['policy_raw'] = str(out / 'policy_raw')
-    outputs['plots'] = [str(p) for p in report.plot_all(out, dataset, resolver, policies,
-                                                        scenario=scenario)]
+    outputs['plots'] = [str(p) for p in plots.plot_all(out, dataset, resolver, policies,
+                                                       scenario=scenario)]
     durations['plots_s'] = time.monotonic() - t
     durations['total_s'] = time.monotonic() - t_all
     summary = report.build_report([str(b) for b in bags], params, dataset, resolver,

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from umanip_ros.core.uncertainty import AleatoricUncertainty, frobenius_uncertainty
+from umanip_ros.core.curation.uncertainty import AleatoricUncertainty, frobenius_uncertainty
 
 
 def test_frobenius_norm_of_the_diagonal_covariance():

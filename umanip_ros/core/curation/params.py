@@ -8,7 +8,9 @@ import dataclasses
 from dataclasses import dataclass, field
 
 from umanip_ros.core.errors import ConfigError
-from umanip_ros.core.resolver import VARIANTS
+
+#: ``'consistent'`` (the default) or ``'paper'`` (exactly Algorithm 1); see ``resolver``.
+VARIANTS = ('consistent', 'paper')
 
 
 @dataclass

@@ -1,69 +1,16 @@
-"""The curation report: ``report.json`` and the plots a person looks at to tune the method.
+"""The curation figures a person looks at to tune the method (the paper's Figures 5 to 7).
 
-The plots follow the paper's Figures 5 to 7: the estimated uncertainty over the state space, the
-detected conflict clusters, the KDE density of each cluster's actions with the chosen action, and
-the policy's vector field before and after curation.  They show the first two state and action
-dimensions.
+The estimated uncertainty over the state space, the detected conflict clusters, the KDE density
+of each cluster's actions with the chosen action, and the policy's vector field before and after
+curation.  They show the first two state and action dimensions.  matplotlib is imported on first
+use, off-screen.
 """
 
-import json
 from pathlib import Path
 
 import numpy as np
 from sklearn.neighbors import KernelDensity
 
-REPORT_VERSION = 1
-
-
-def build_report(inputs, params, dataset, resolver, outputs, durations):
-    """Everything worth keeping about one curation, as plain JSON types."""
-    keep = resolver.keep_
-    per_demo = []
-    for e in range(dataset.n_episodes):
-        rows = dataset.episodes == e
-        removed_rows = np.flatnonzero(rows & ~keep)
-        per_demo.append({
-            'demonstration': e,
-            'source': dataset.sources[e] if e < len(dataset.sources) else '',
-            'samples': int(rows.sum()),
-            'removed': int(len(removed_rows)),
-            'removed_stamps_ns': [int(dataset.stamps_ns[removed_rows[0]]),
-                                  int(dataset.stamps_ns[removed_rows[-1]])]
-            if len(removed_rows) else [],
-        })
-    return {
-        'version': REPORT_VERSION,
-        'inputs': list(inputs),
-        'parameters': params.to_dict(),
-        'state_names': list(dataset.state_names),
-        'action_names': list(dataset.action_names),
-        'counts': {
-            'samples': int(len(dataset)),
-            'demonstrations': int(dataset.n_episodes),
-            'uncertain': int(resolver.uncertain_.sum()),
-            'clusters': int(len(resolver.clusters_)),
-            'conflict_clusters': int(len(resolver.conflict_clusters_)),
-            'removed': int((~keep).sum()),
-            'kept': int(keep.sum()),
-        },
-        'eps': float(resolver.eps_),
-        'passes': resolver.passes_,
-        'clusters': [c.to_dict() for c in resolver.clusters_],
-        'removed_per_demonstration': per_demo,
-        'outputs': outputs,
-        'durations': {k: round(float(v), 3) for k, v in durations.items()},
-    }
-
-
-def write_json(path, data):
-    path = Path(path)
-    tmp = path.with_suffix(path.suffix + '.tmp')
-    tmp.write_text(json.dumps(data, indent=2) + '\n')
-    tmp.replace(path)
-    return path
-
-
-# ----------------------------------------------------------------------------- plots
 
 def _pyplot():
     import matplotlib
