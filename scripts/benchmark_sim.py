@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """Benchmark: the simulator's real-time factor, alone and as the ``iiwa_sim`` node.
 
-1. Core: :class:`umanip_ros.core.sim.IiwaSim` stepped in a loop with a changing twist (one
-   controller update and five 2 ms physics steps per 10 ms period): sim time / wall time.
+1. Core: :class:`umanip_ros.core.robot.world.IiwaWorld` stepped in a loop with a changing twist
+   (one controller update and five 2 ms physics steps per 10 ms period): sim time / wall time.
 2. Node: ``iiwa_sim`` in its own process with ``publish_clock:=true real_time_factor:=0.0`` (as
    fast as it can), alone and then with ``ee_pose`` on sim time beside it; this script listens
    to ``/clock`` and ``/lbr/joint_states`` for a while and reports the achieved sim time / wall
@@ -27,8 +27,8 @@ import time
 def core_rtf(scenario, cycles):
     import numpy as np
 
-    from umanip_ros.core.sim import IiwaSim
-    with IiwaSim.from_scenario(scenario) as sim:
+    from umanip_ros.core.robot.world import IiwaWorld
+    with IiwaWorld.from_scenario(scenario) as sim:
         heading = np.linspace(0.0, 2.0 * np.pi, cycles)
         t0 = time.perf_counter()
         for k in range(cycles):
@@ -119,7 +119,7 @@ def main(argv=None):
 
     results = {'core': core_rtf(args.scenario, args.cycles)}
     core = results['core']
-    print(f"core IiwaSim: {core['sim_s']} s simulated in {core['wall_s']} s -> real-time factor "
+    print(f"core IiwaWorld: {core['sim_s']} s simulated in {core['wall_s']} s -> real-time factor "
           f"{core['real_time_factor']}", flush=True)
     for key, with_ee_pose in (('node', False), ('node_with_ee_pose', True)):
         results[key] = n = node_rtf(args.scenario, args.seconds, with_ee_pose)

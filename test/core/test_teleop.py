@@ -8,7 +8,7 @@ import pytest
 
 from umanip_ros.core.data import bag_reader
 from umanip_ros.core.data.schema import POSE_TYPE, typestore
-from umanip_ros.core.control import clamp_twist, PolicyController, Watchdog
+from umanip_ros.core.robot.control import clamp_twist, PolicyController, Watchdog
 from umanip_ros.core.errors import BagFormatError, ConfigError, DataError
 from umanip_ros.core.teleop import (
     CommandHold, CommandShaper, default_session_name, RECORDING_DIR, RecordingSession)

@@ -11,9 +11,10 @@ from rclpy.qos import qos_profile_sensor_data
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 
-from umanip_ros.core import iiwa7, paths
+from umanip_ros.core import paths
+from umanip_ros.core.robot import iiwa7
 from umanip_ros.core.errors import ConfigError
-from umanip_ros.core.sim import IiwaSim
+from umanip_ros.core.robot.world import IiwaWorld
 from umanip_ros.nodes import convert
 from umanip_ros.nodes.ee_pose import EndEffectorPublisher
 
@@ -65,7 +66,7 @@ def test_bad_configuration_raises(ros_graph):
 def test_pose_matches_pybullet_and_keeps_the_stamp(pose_graph):
     graph, node, pub, poses = pose_graph
     expected = {}
-    with IiwaSim(start_xy=(0.6, 0.05), plane_height=0.4) as sim:
+    with IiwaWorld(start_xy=(0.6, 0.05), plane_height=0.4) as sim:
         sim.set_twist([-0.08, 0.06, 0.0, 0.0, 0.0, 0.0])
         for k in range(40):
             sim.step(2)

@@ -22,7 +22,8 @@ from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from umanip_ros.core import iiwa7, paths
+from umanip_ros.core import paths
+from umanip_ros.core.robot import iiwa7
 from umanip_ros.core.errors import ConfigError
 from umanip_ros.core.task.scenario import load_scenario
 from umanip_ros.nodes import convert

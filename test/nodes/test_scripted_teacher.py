@@ -23,7 +23,8 @@ from sensor_msgs.msg import Joy
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from umanip_ros.core import iiwa7, paths
+from umanip_ros.core import paths
+from umanip_ros.core.robot import iiwa7
 from umanip_ros.core.errors import ConfigError
 from umanip_ros.core.task.scenario import load_scenario
 from umanip_ros.core.spacenav import ButtonGestures

@@ -7,7 +7,7 @@ m/s and rad/s).  Each input component below ``dead_band`` becomes zero, the axes
 ``axes`` are dropped, the linear part is multiplied by the relay's ``linear_scale`` and the
 angular part by its ``angular_scale`` (default 1: the driver's units are taken as m/s, rad/s),
 and the result is clamped to ``max_linear`` / ``max_angular``
-(:func:`umanip_ros.core.control.clamp_twist`).  :class:`CommandHold` keeps the latest shaped
+(:func:`umanip_ros.core.robot.control.clamp_twist`).  :class:`CommandHold` keeps the latest shaped
 command and gives zero once the input is older than ``input_timeout``.
 
 Recording (:class:`RecordingSession`): a session is a folder ``<output_dir>/<session>/`` with one
@@ -37,7 +37,7 @@ from umanip_ros.core.data.schema import (
     COMMAND_TOPIC, DEFAULT_STORAGE, field_columns, POSE_TOPIC, POSE_TYPE, storage_plugin,
     TWIST_FIELDS)
 from umanip_ros.core.data.bag_writer import DemoBagWriter
-from umanip_ros.core.control import (
+from umanip_ros.core.robot.control import (
     check_non_negative, check_positive, clamp_twist, Watchdog, ZERO_TWIST)
 from umanip_ros.core.errors import BagFormatError, ConfigError, DataError, UmanipError
 from umanip_ros.core.spacenav import GESTURE_DISCARD, GESTURE_START, GESTURE_STOP

@@ -2,7 +2,7 @@
 
 The FRI driver publishes joint states and TF but no end-effector pose topic, and tf2 is not
 available here, so this node computes it: ``lbr_link_ee`` in ``lbr_link_0`` by
-:func:`umanip_ros.core.iiwa7.forward_kinematics`, as a PoseStamped carrying the joint state's
+:func:`umanip_ros.core.robot.iiwa7.forward_kinematics`, as a PoseStamped carrying the joint state's
 stamp.  It works the same behind the real driver and behind ``iiwa_sim``.  A joint state that
 lacks one of ``joint_names``, holds NaN / inf, or whose arrays disagree in length is logged
 (throttled to one warning per ``warn_throttle_s``) and skipped.
@@ -17,7 +17,7 @@ from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 
-from umanip_ros.core import iiwa7
+from umanip_ros.core.robot import iiwa7
 from umanip_ros.core.errors import ConfigError, DataError, UmanipError
 from umanip_ros.nodes import convert
 from umanip_ros.nodes.run import run_node

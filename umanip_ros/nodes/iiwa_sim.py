@@ -3,8 +3,8 @@
 It stands in for lbr_fri_ros2_stack with its twist controller: it takes ``/lbr/command/twist``
 (reliable, depth 1; zero after ``command_timeout`` s without a command) and publishes
 ``/lbr/joint_states`` (joints lbr_A1..lbr_A7) at ``rate_hz``, stamped with the node's clock; all
-the arithmetic is :class:`umanip_ros.core.sim.IiwaSim`'s.  Simulation-only extras: the arm's
-contacts with the table and the obstacles on ``/lbr/sim/contact`` (a DiagnosticArray, see
+the arithmetic is :class:`umanip_ros.core.robot.world.IiwaWorld`'s.  Simulation-only extras: the
+arm's contacts with the table and the obstacles on ``/lbr/sim/contact`` (a DiagnosticArray, see
 :func:`umanip_ros.nodes.convert.contacts_to_diagnostics`; sent on every change and every
 ``contact_period`` s), a ``~/reset`` service (std_srvs/Trigger) that puts the flange at
 ``start_xy`` (settable with set_parameters before the call), at a point drawn from the
@@ -34,10 +34,10 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from umanip_ros.core import iiwa7
+from umanip_ros.core.robot import iiwa7
 from umanip_ros.core.errors import ConfigError, UmanipError
 from umanip_ros.core.task.scenario import load_scenario
-from umanip_ros.core.sim import IiwaSim
+from umanip_ros.core.robot.world import IiwaWorld
 from umanip_ros.nodes import convert
 from umanip_ros.nodes.run import run_node
 
@@ -106,7 +106,7 @@ class IiwaSimulator(Node):
         self._rng = np.random.default_rng(seed)
         self._period = 1.0 / rate_hz
         start = self._start_point(random=False)
-        self._sim = IiwaSim.from_scenario(
+        self._sim = IiwaWorld.from_scenario(
             self._scenario, time_step=TIME_STEP, control_period=self._period,
             max_linear=max_linear, max_angular=max_angular, command_timeout=command_timeout)
         try:

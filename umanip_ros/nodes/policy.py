@@ -6,8 +6,8 @@ It loads the policy saved at ``model_path`` (a folder with ``config.json`` and
 ``/lbr/state/pose`` into a ``/lbr/command/twist``: the policy's ``state_names`` pick the state out
 of the pose (``x y z qx qy qz qw``), its ``action_names`` say which twist fields (``vx vy vz wx wy
 wz``) its action sets, and the command is clamped to ``max_linear`` / ``max_angular``
-(:class:`umanip_ros.core.control.PolicyController`).  A pose older than ``pose_timeout``, none
-yet, or one that is not finite or not in ``lbr_link_0`` gives a zero command.
+(:class:`umanip_ros.core.robot.control.PolicyController`).  A pose older than ``pose_timeout``,
+none yet, or one that is not finite or not in ``lbr_link_0`` gives a zero command.
 
 ``~/enable`` (std_srvs/SetBool) starts and stops it; ``enabled`` (default true) is the state at
 start-up and follows the service.  While disabled the node publishes nothing, so another node
@@ -26,7 +26,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool
 
 from umanip_ros.core.data.schema import COMMAND_TOPIC, POSE_TOPIC
-from umanip_ros.core.control import check_positive, PolicyController, ZERO_TWIST
+from umanip_ros.core.robot.control import check_positive, PolicyController, ZERO_TWIST
 from umanip_ros.core.errors import ConfigError
 from umanip_ros.core.policy import load_policy
 from umanip_ros.nodes import convert

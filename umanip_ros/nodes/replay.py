@@ -33,7 +33,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 
-from umanip_ros.core.control import check_non_negative
+from umanip_ros.core.robot.control import check_non_negative
 from umanip_ros.core.errors import ConfigError, UmanipError
 from umanip_ros.core.data.replay import BagPlayback, Pacer, Playback
 from umanip_ros.nodes.run import run_node

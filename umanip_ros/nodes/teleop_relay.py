@@ -43,7 +43,7 @@ from std_srvs.srv import Trigger
 
 from umanip_ros.core.data.schema import (
     COMMAND_TOPIC, DEFAULT_STORAGE, POSE_FRAME, POSE_TOPIC, TWIST_FIELDS)
-from umanip_ros.core.control import check_positive
+from umanip_ros.core.robot.control import check_positive
 from umanip_ros.core.errors import DataError, UmanipError
 from umanip_ros.core.spacenav import ButtonGestures
 from umanip_ros.core.teleop import CommandHold, CommandShaper, RecordingSession

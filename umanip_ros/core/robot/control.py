@@ -1,12 +1,14 @@
-"""Command safety shared by the teleop relay and the policy node: speed clamp and watchdog.
+"""The arm's controllers and command safety: speed clamp, watchdog, policy and twist control.
 
 Every velocity command that leaves a node of this package goes through :func:`clamp_twist`, which
 limits the norm of the linear part to ``max_linear`` (m/s) and of the angular part to
 ``max_angular`` (rad/s), keeping the direction, so a clamped demonstration still points where the
-teacher pointed.  A :class:`Watchdog` says whether the input that a command is built from is
-still fresh; a stale input means a zero command.  :class:`PolicyController` is the whole logic of
-the policy node without ROS: pose in, clamped twist out, zero on a stale, missing or non-finite
-pose.  Times are integer nanoseconds of whatever clock the caller uses (the node's ROS clock, so
+teacher pointed; the simulated arm clamps what it receives with it too.  A :class:`Watchdog` says
+whether the input that a command is built from is still fresh; a stale input means a zero
+command.  :class:`PolicyController` is the whole logic of the policy node without ROS: pose in,
+clamped twist out, zero on a stale, missing or non-finite pose.  :class:`TwistController` is the
+driver's twist controller's arithmetic (twist in, joint velocities out), which the simulated arm
+runs.  Times are integer nanoseconds of whatever clock the caller uses (the node's ROS clock, so
 ``use_sim_time`` works).
 """
 
@@ -17,6 +19,7 @@ import numpy as np
 from umanip_ros.core.data.schema import (
     DEFAULT_ACTION, DEFAULT_STATE, field_columns, POSE_FIELDS, POSE_FRAME, TWIST_FIELDS)
 from umanip_ros.core.errors import ConfigError, DataError
+from umanip_ros.core.robot import iiwa7
 
 ZERO_TWIST = np.zeros(6)
 
@@ -37,6 +40,12 @@ def check_non_negative(value, name):
     return float(value)
 
 
+def clamp_norm(v, limit):
+    """``v`` scaled down to norm ``limit`` if it is longer, keeping its direction."""
+    n = math.sqrt(float(np.dot(v, v)))
+    return v * (limit / n) if n > limit else v
+
+
 def clamp_twist(twist6, max_linear, max_angular):
     """Limit the linear and the angular speed of a twist, keeping each direction.
 
@@ -53,11 +62,7 @@ def clamp_twist(twist6, max_linear, max_angular):
         A new array; the input is left alone.
     """
     v = np.array(twist6, dtype=np.float64).reshape(6)
-    for part, limit in ((v[:3], max_linear), (v[3:], max_angular)):
-        norm = math.sqrt(float(np.dot(part, part)))
-        if norm > limit:
-            part *= limit / norm
-    return v
+    return np.concatenate([clamp_norm(v[:3], max_linear), clamp_norm(v[3:], max_angular)])
 
 
 class Watchdog:
@@ -193,3 +198,79 @@ def _names(policy, attr, size_attr, default):
         return default
     raise ConfigError(f'the policy saves no {attr.rstrip("_")} and has {size} columns; expected '
                       f'names out of the bag schema (e.g. {default}) in its config.json')
+
+
+class TwistController:
+    """Joint velocities that realise a twist: the twist controller's arithmetic, without pybullet.
+
+    Parameters
+    ----------
+    control_period : float
+        s, the cycle the joint step is integrated over (for the position limits).
+    plane_height : float or None
+        z of the plane (m).  When given, the commanded vz and angular velocity are replaced by a
+        corrective term towards this height and ``orientation`` (the paper's planar task); when
+        None, the full twist is tracked as given.
+    orientation : (3, 3) array
+        The held tool orientation, :data:`iiwa7.TOOL_DOWN` by default.
+    height_gain, orientation_gain : float
+        1/s: a height or orientation error is corrected at this rate.
+    damping, singular_threshold : float
+        The damped least-squares step damps by up to ``damping`` as the smallest singular value
+        of the Jacobian falls below ``singular_threshold`` (none above it, so tracking is exact
+        away from singularities).
+    null_gain : float
+        1/s, the pull towards :data:`iiwa7.Q_REST` in the null space.
+    joint_margin : float
+        rad kept from every position limit.
+    velocity_fraction : float
+        Joint velocities are kept below this fraction of their limits (the whole step is scaled,
+        so the Cartesian direction is kept).
+    """
+
+    def __init__(self, control_period=0.01, plane_height=None, orientation=iiwa7.TOOL_DOWN,
+                 height_gain=5.0, orientation_gain=5.0, max_correction_linear=0.1,
+                 max_correction_angular=0.5, damping=0.05, singular_threshold=0.05,
+                 null_gain=1.0, joint_margin=iiwa7.JOINT_MARGIN, velocity_fraction=0.9):
+        self.control_period = control_period
+        self.plane_height = plane_height
+        self.orientation = np.asarray(orientation, dtype=np.float64)
+        self.height_gain = height_gain
+        self.orientation_gain = orientation_gain
+        self.max_correction_linear = max_correction_linear
+        self.max_correction_angular = max_correction_angular
+        self.damping = damping
+        self.singular_threshold = singular_threshold
+        self.null_gain = null_gain
+        self.joint_margin = joint_margin
+        self.velocity_fraction = velocity_fraction
+
+    def task_velocity(self, position, rotation, twist):
+        """The 6-D end-effector velocity to realise for ``twist`` at this pose."""
+        if self.plane_height is None:
+            return np.asarray(twist, dtype=np.float64)
+        vz = self.height_gain * (self.plane_height - position[2])
+        vz = float(np.clip(vz, -self.max_correction_linear, self.max_correction_linear))
+        err = iiwa7.orientation_error(rotation, self.orientation)
+        w = clamp_norm(self.orientation_gain * err, self.max_correction_angular)
+        return np.concatenate([twist[:2], [vz], w])
+
+    def joint_velocity(self, q, twist):
+        """Joint velocity (7,) in rad/s for ``twist`` (6,) at joint positions ``q`` (7,)."""
+        position, rotation, jac = iiwa7.kinematics(q)
+        v = self.task_velocity(position, rotation, twist)
+        pinv, projector = iiwa7.damped_least_squares(jac, self.damping, self.singular_threshold)
+        dq = pinv @ v + iiwa7.redundancy_step(q, projector, self.null_gain)
+        return self.limit(q, dq)
+
+    def limit(self, q, dq):
+        """``dq`` scaled into the velocity limits and cut so one period stays inside the range."""
+        limit = self.velocity_fraction * iiwa7.VELOCITY_LIMITS
+        peak = np.max(np.abs(dq) / limit)
+        if peak > 1.0:
+            dq = dq / peak
+        dt = self.control_period
+        low = (iiwa7.LOWER_LIMITS + self.joint_margin - q) / dt
+        high = (iiwa7.UPPER_LIMITS - self.joint_margin - q) / dt
+        # Outside the margin (it can only start there) the way back in is allowed, nothing more.
+        return np.clip(dq, np.minimum(low, 0.0), np.maximum(high, 0.0))

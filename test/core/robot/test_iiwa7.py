@@ -8,7 +8,7 @@ import pybullet
 import pytest
 from scipy.spatial.transform import Rotation
 
-from umanip_ros.core import iiwa7
+from umanip_ros.core.robot import iiwa7
 from umanip_ros.core.errors import ConfigError, DataError
 from umanip_ros.core.task.scenario import list_scenarios, load_scenario
 

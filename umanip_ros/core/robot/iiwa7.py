@@ -248,28 +248,42 @@ def _log_one(relative):
     return np.array(vee) * (angle / sin)
 
 
-def damped_pseudo_inverse(jac, damping):
-    """``J^T (J J^T + damping^2 I)^-1`` for a batch of Jacobians (..., m, n).
+def damped_least_squares(jac, damping, singular_threshold=None):
+    """The damped pseudo-inverse of Jacobians (..., m, n) and the projector onto their null space.
 
-    Damping keeps joint velocities bounded near singularities, at the price of a small tracking
-    error there (the damped least-squares solution of Wampler / Nakamura).
+    The pseudo-inverse is ``V diag(s / (s^2 + lambda^2)) U^T`` from the singular values ``s``:
+    damping keeps joint velocities bounded near singularities, at the price of a small tracking
+    error there (the damped least-squares solution of Wampler / Nakamura).  Without
+    ``singular_threshold`` the damping is constant, ``lambda = damping``; with it, there is none
+    while the smallest singular value is above the threshold (tracking is exact away from
+    singularities) and it grows to ``damping`` as that value falls to zero.  The null-space
+    projector ``I - V V^T`` is the undamped one: a damped projector leaks part of a null-space
+    motion into the task and leaves a steady error.
+
+    Returns
+    -------
+    pinv : ndarray, shape (..., n, m)
+    projector : ndarray, shape (..., n, n)
     """
-    jac = np.asarray(jac, dtype=np.float64)
-    m = jac.shape[-2]
-    gram = jac @ np.swapaxes(jac, -1, -2) + damping ** 2 * np.eye(m)
-    return np.swapaxes(np.linalg.solve(gram, jac), -1, -2)
+    u, s, vt = np.linalg.svd(np.asarray(jac, dtype=np.float64), full_matrices=False)
+    if singular_threshold is None:
+        lam2 = damping ** 2
+    else:
+        smallest = s[..., -1:]
+        lam2 = np.where(smallest < singular_threshold,
+                        damping ** 2 * (1.0 - (smallest / singular_threshold) ** 2), 0.0)
+    v = np.swapaxes(vt, -1, -2)
+    pinv = (v * (s / (s * s + lam2))[..., None, :]) @ np.swapaxes(u, -1, -2)
+    projector = np.eye(v.shape[-2]) - v @ vt
+    return pinv, projector
 
 
-def redundancy_step(q, jac, gain, q_rest=Q_REST):
-    """Joint velocity in the null space of ``jac`` that pulls ``q`` towards ``q_rest``.
+def redundancy_step(q, projector, gain, q_rest=Q_REST):
+    """Joint velocity in the null space (``projector``) that pulls ``q`` towards ``q_rest``.
 
     The iiwa has one joint more than the task needs; without this the elbow drifts wherever the
-    least-squares solution takes it, towards joint limits over a long teleoperation.  The
-    projector uses an all but undamped pseudo-inverse: the damped one leaks part of the pull into
-    the task and leaves a steady error of a fraction of a millimetre.
+    least-squares solution takes it, towards joint limits over a long teleoperation.
     """
-    n = jac.shape[-1]
-    projector = np.eye(n) - damped_pseudo_inverse(jac, 1e-4) @ jac
     return gain * (projector @ (np.asarray(q_rest) - q)[..., None])[..., 0]
 
 
@@ -345,9 +359,8 @@ def inverse_kinematics(position, rotation=TOOL_DOWN, q_seed=None, max_iter=300, 
         error_position *= np.minimum(1.0, 0.1 / np.maximum(distance, 1e-12))[..., None]
         error_rotation *= np.minimum(1.0, 0.3 / np.maximum(angle, 1e-12))[..., None]
         error = np.concatenate([error_position, error_rotation], axis=-1)
-        jac = jacobian(q)
-        pinv = damped_pseudo_inverse(jac, damping)
-        dq = (pinv @ error[..., None])[..., 0] + redundancy_step(q, jac, null_gain)
+        pinv, projector = damped_least_squares(jacobian(q), damping)
+        dq = (pinv @ error[..., None])[..., 0] + redundancy_step(q, projector, null_gain)
         q = np.clip(q + dq, lower, upper)
     ee_position, ee_rotation = ee_transform(q)
     distance = np.linalg.norm(target - ee_position, axis=-1)

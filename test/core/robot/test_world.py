@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from umanip_ros.core import iiwa7
+from umanip_ros.core.robot import iiwa7
 from umanip_ros.core.errors import ConfigError, DataError
 from umanip_ros.core.task.scenario import load_scenario
-from umanip_ros.core.sim import (STYLUS_LENGTH, STYLUS_RADIUS, TABLE_GAP, BoxObstacle,
-                                 CylinderObstacle, IiwaSim, obstacles_from_scenario)
+from umanip_ros.core.robot.world import (STYLUS_LENGTH, STYLUS_RADIUS, TABLE_GAP, BoxObstacle,
+                                         CylinderObstacle, IiwaWorld, obstacles_from_scenario)
 
 PLANE = 0.30
 
@@ -22,7 +22,7 @@ def make_sim():
 
     def make(**kwargs):
         kwargs.setdefault('plane_height', PLANE)
-        sim = IiwaSim(**kwargs)
+        sim = IiwaWorld(**kwargs)
         sims.append(sim)
         return sim
 
@@ -246,7 +246,7 @@ def test_from_scenario_builds_its_obstacles_in_metres(make_sim):
     ob = scenario.obstacles[0]
     np.testing.assert_allclose(box.center, scenario.to_plane(ob.center))
     np.testing.assert_allclose(box.half_extent, np.asarray(ob.half_extent) * scenario.plane.scale)
-    sim = IiwaSim.from_scenario(scenario)
+    sim = IiwaWorld.from_scenario(scenario)
     try:
         assert sim.plane_height == scenario.height
         np.testing.assert_allclose(sim.ee_pose()[0][:2], scenario.start_center_m, atol=2e-3)
@@ -268,9 +268,9 @@ def test_from_scenario_builds_its_obstacles_in_metres(make_sim):
 
 def test_bad_arguments_raise(make_sim):
     with pytest.raises(ConfigError, match='control_period'):
-        IiwaSim(time_step=0.003, control_period=0.01)
+        IiwaWorld(time_step=0.003, control_period=0.01)
     with pytest.raises(ConfigError, match='max_linear'):
-        IiwaSim(max_linear=0.0)
+        IiwaWorld(max_linear=0.0)
     sim = make_sim()
     with pytest.raises(DataError, match='twist'):
         sim.set_twist([0.1, 0.0])

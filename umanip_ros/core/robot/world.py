@@ -22,7 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet
 
-from umanip_ros.core import iiwa7
+from umanip_ros.core.robot import iiwa7
+from umanip_ros.core.robot.control import clamp_twist, TwistController
 from umanip_ros.core.errors import ConfigError, DataError
 from umanip_ros.core.task.scenario import load_scenario
 
@@ -97,94 +98,7 @@ def obstacles_from_scenario(scenario):
     return result
 
 
-def clamp_norm(v, limit):
-    """``v`` scaled down to norm ``limit`` if it is longer."""
-    n = float(np.linalg.norm(v))
-    return v * (limit / n) if n > limit else v
-
-
-class TwistController:
-    """Joint velocities that realise a twist: the twist controller's arithmetic, without pybullet.
-
-    Parameters
-    ----------
-    control_period : float
-        s, the cycle the joint step is integrated over (for the position limits).
-    plane_height : float or None
-        z of the plane (m).  When given, the commanded vz and angular velocity are replaced by a
-        corrective term towards this height and ``orientation`` (the paper's planar task); when
-        None, the full twist is tracked as given.
-    orientation : (3, 3) array
-        The held tool orientation, :data:`iiwa7.TOOL_DOWN` by default.
-    height_gain, orientation_gain : float
-        1/s: a height or orientation error is corrected at this rate.
-    damping, singular_threshold : float
-        The damped least-squares step damps by up to ``damping`` as the smallest singular value
-        of the Jacobian falls below ``singular_threshold`` (none above it, so tracking is exact
-        away from singularities).
-    null_gain : float
-        1/s, the pull towards :data:`iiwa7.Q_REST` in the null space.
-    joint_margin : float
-        rad kept from every position limit.
-    velocity_fraction : float
-        Joint velocities are kept below this fraction of their limits (the whole step is scaled,
-        so the Cartesian direction is kept).
-    """
-
-    def __init__(self, control_period=0.01, plane_height=None, orientation=iiwa7.TOOL_DOWN,
-                 height_gain=5.0, orientation_gain=5.0, max_correction_linear=0.1,
-                 max_correction_angular=0.5, damping=0.05, singular_threshold=0.05,
-                 null_gain=1.0, joint_margin=iiwa7.JOINT_MARGIN, velocity_fraction=0.9):
-        self.control_period = control_period
-        self.plane_height = plane_height
-        self.orientation = np.asarray(orientation, dtype=np.float64)
-        self.height_gain = height_gain
-        self.orientation_gain = orientation_gain
-        self.max_correction_linear = max_correction_linear
-        self.max_correction_angular = max_correction_angular
-        self.damping = damping
-        self.singular_threshold = singular_threshold
-        self.null_gain = null_gain
-        self.joint_margin = joint_margin
-        self.velocity_fraction = velocity_fraction
-
-    def task_velocity(self, position, rotation, twist):
-        """The 6-D end-effector velocity to realise for ``twist`` at this pose."""
-        if self.plane_height is None:
-            return np.asarray(twist, dtype=np.float64)
-        vz = self.height_gain * (self.plane_height - position[2])
-        vz = float(np.clip(vz, -self.max_correction_linear, self.max_correction_linear))
-        err = iiwa7.orientation_error(rotation, self.orientation)
-        w = clamp_norm(self.orientation_gain * err, self.max_correction_angular)
-        return np.concatenate([twist[:2], [vz], w])
-
-    def joint_velocity(self, q, twist):
-        """Joint velocity (7,) in rad/s for ``twist`` (6,) at joint positions ``q`` (7,)."""
-        position, rotation, jac = iiwa7.kinematics(q)
-        v = self.task_velocity(position, rotation, twist)
-        u, s, vt = np.linalg.svd(jac, full_matrices=False)
-        lam2 = 0.0
-        if s[-1] < self.singular_threshold:
-            lam2 = self.damping ** 2 * (1.0 - (s[-1] / self.singular_threshold) ** 2)
-        dq = vt.T @ ((s / (s * s + lam2)) * (u.T @ v))
-        # Null space of the undamped Jacobian: the rows of vt span its row space.
-        dq += self.null_gain * (np.eye(iiwa7.N_JOINTS) - vt.T @ vt) @ (iiwa7.Q_REST - q)
-        return self.limit(q, dq)
-
-    def limit(self, q, dq):
-        """``dq`` scaled into the velocity limits and cut so one period stays inside the range."""
-        limit = self.velocity_fraction * iiwa7.VELOCITY_LIMITS
-        peak = np.max(np.abs(dq) / limit)
-        if peak > 1.0:
-            dq = dq / peak
-        dt = self.control_period
-        low = (iiwa7.LOWER_LIMITS + self.joint_margin - q) / dt
-        high = (iiwa7.UPPER_LIMITS - self.joint_margin - q) / dt
-        # Outside the margin (it can only start there) the way back in is allowed, nothing more.
-        return np.clip(dq, np.minimum(low, 0.0), np.maximum(high, 0.0))
-
-
-class IiwaSim:
+class IiwaWorld:
     """The iiwa 7 in a headless pybullet world, driven by twists.
 
     Parameters
@@ -339,8 +253,7 @@ class IiwaSim:
         v = np.asarray(twist, dtype=np.float64)
         if v.shape != (6,) or not np.all(np.isfinite(v)):
             raise DataError(f'twist: expected 6 finite numbers (vx vy vz wx wy wz), got {twist!r}')
-        self._twist = np.concatenate([clamp_norm(v[:3], self.max_linear),
-                                      clamp_norm(v[3:], self.max_angular)])
+        self._twist = clamp_twist(v, self.max_linear, self.max_angular)
         self._stamp = self.time if t is None else float(t)
 
     def commanded_twist(self):
