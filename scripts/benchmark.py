@@ -26,7 +26,7 @@ import timeit
 def synthetic(n, seed=0):
     """Exactly ``n`` samples of scripted-teacher demonstrations (states, actions, episodes)."""
     from umanip_ros.core.task.scenario import load_scenario
-    from umanip_ros.core.teacher import generate_demonstrations, to_dataset
+    from umanip_ros.core.teleop.teacher import generate_demonstrations, to_dataset
     scenario = load_scenario('one_obstacle')
     demos = max(2, n // 800)
     while True:
@@ -57,7 +57,7 @@ def run_pipeline():
     from umanip_ros.core.experiment import write_demonstration_bags
     from umanip_ros.core.curation.pipeline import curate
     from umanip_ros.core.task.scenario import load_scenario
-    from umanip_ros.core.teacher import generate_demonstrations
+    from umanip_ros.core.teleop.teacher import generate_demonstrations
     scenario = load_scenario('one_obstacle')
     with tempfile.TemporaryDirectory() as tmp:
         write_demonstration_bags(generate_demonstrations(scenario, n=10), scenario,

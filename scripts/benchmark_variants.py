@@ -22,7 +22,7 @@ def main():
     from umanip_ros.core.policy import BCPolicy
     from umanip_ros.core.curation.resolver import ConflictResolver
     from umanip_ros.core.task.scenario import load_scenario
-    from umanip_ros.core.teacher import generate_demonstrations, to_dataset
+    from umanip_ros.core.teleop.teacher import generate_demonstrations, to_dataset
 
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--seeds', type=int, nargs='+', default=[0, 1, 2, 3, 4])

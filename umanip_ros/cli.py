@@ -68,7 +68,7 @@ def cmd_curate(args):
 def cmd_generate(args):
     from umanip_ros.core.experiment import write_demonstration_bags
     from umanip_ros.core.task.scenario import load_scenario
-    from umanip_ros.core.teacher import generate_demonstrations
+    from umanip_ros.core.teleop.teacher import generate_demonstrations
     scenario = load_scenario(args.scenario)
     out = Path(args.out)
     if out.exists() and any(out.iterdir()):

@@ -10,7 +10,7 @@ import pytest
 from umanip_ros.core.errors import DataError
 from umanip_ros.core.pointmass import evaluate, evaluation_starts
 from umanip_ros.core.task.scenario import load_scenario
-from umanip_ros.core.teacher import ScriptedTeacher, teacher_policy
+from umanip_ros.core.teleop.teacher import ScriptedTeacher
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -74,7 +74,7 @@ def test_dithering_on_the_spot_is_a_stall_but_slow_progress_is_not():
 
 
 @pytest.mark.parametrize('name', ['one_obstacle', 'two_obstacles'])
-def test_oracle_teacher_succeeds_in_every_trial_on_every_route(name):
+def test_oracle_teacher_succeeds_in_every_trial_on_every_route(name, teacher_policy):
     sc = scenario(name)
     for route in sc.route_names:
         res = evaluate(teacher_policy(sc, sc.evaluation.trials, route=route), sc)
@@ -84,7 +84,7 @@ def test_oracle_teacher_succeeds_in_every_trial_on_every_route(name):
             assert sc.in_goal(p[-1]) and not sc.collides(p).any()
 
 
-def test_speed_is_clamped_to_max_speed():
+def test_speed_is_clamped_to_max_speed(teacher_policy):
     sc = scenario('uneven_split')
     res = evaluate(teacher_policy(sc, 4, route='below'), sc, n_trials=4)
     fast = evaluate(lambda xy: 100.0 * teacher_policy(sc, 4, route='below')(xy), sc, n_trials=4)
@@ -110,7 +110,7 @@ def test_starts_are_deterministic_and_not_the_teachers():
     np.testing.assert_array_equal(res.starts, a)
 
 
-def test_given_starts_and_outcomes_per_trial():
+def test_given_starts_and_outcomes_per_trial(teacher_policy):
     sc = scenario('one_obstacle', timeout_s=20.0)
     inside = sc.to_plane(sc.obstacles[0].center)  # in the box: collides at once
     starts = np.stack([sc.start_center_m, inside, sc.goal_center_m])

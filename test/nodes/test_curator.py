@@ -15,7 +15,7 @@ from umanip_ros.core.errors import ConfigError
 from umanip_ros.core.experiment import write_demonstration_bags
 from umanip_ros.core.policy import load_policy
 from umanip_ros.core.task.scenario import load_scenario
-from umanip_ros.core.teacher import generate_demonstrations
+from umanip_ros.core.teleop.teacher import generate_demonstrations
 from umanip_ros.nodes.curator import Curator
 
 SMALL = {'uncertainty_steps': 200, 'policy_steps': 200}

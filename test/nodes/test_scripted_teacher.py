@@ -27,8 +27,8 @@ from umanip_ros.core import paths
 from umanip_ros.core.robot import iiwa7
 from umanip_ros.core.errors import ConfigError
 from umanip_ros.core.task.scenario import load_scenario
-from umanip_ros.core.spacenav import ButtonGestures
-from umanip_ros.core.teacher import ScriptedTeacher
+from umanip_ros.core.teleop.spacenav import ButtonGestures
+from umanip_ros.core.teleop.teacher import ScriptedTeacher
 from umanip_ros.nodes import convert
 from umanip_ros.nodes.scripted_teacher import ScriptedTeacherNode
 

@@ -27,7 +27,7 @@ from umanip_ros.core import paths
 from umanip_ros.core.data import bag_reader
 from umanip_ros.core.data.schema import COMMAND_TOPIC, POSE_TOPIC
 from umanip_ros.core.errors import BagFormatError, ConfigError
-from umanip_ros.core.teleop import RECORDING_DIR
+from umanip_ros.core.teleop.recording import RECORDING_DIR
 from umanip_ros.nodes import convert
 from umanip_ros.nodes.teleop_relay import JOY_TOPIC, TeleopRelay, TWIST_TOPIC
 

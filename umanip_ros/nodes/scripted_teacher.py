@@ -1,19 +1,19 @@
 """``scripted_teacher``: a scripted person demonstrating with a space mouse.
 
 It publishes what the spacenav driver would while someone demonstrates: ``/spacenav/twist`` on
-device events only (a jittered event process while the puck is pushed, noisy integer counts,
-one zero message a static period after letting go) and ``/spacenav/joy`` with every twist and on
-each button press: button 0 alone starts a demonstration, button 1 alone stops it, both discard
-it (see :mod:`umanip_ros.core.spacenav`).  It steers closed loop on ``/lbr/state/pose`` toward the
-waypoints of the route it picked for the demonstration; routes, start points and the steering
-are :class:`umanip_ros.core.teacher.ScriptedTeacher`'s, the sequence of presses and pushes is
-:class:`umanip_ros.core.operator.Operator`'s.  ``~/start_demo`` (std_srvs/Trigger) starts the next
-demonstration; with ``autostart`` it runs ``demonstrations`` of them back to back.  Before each
-one it puts the arm at the planned start when a simulator is there: it sets the simulator's
-``start_xy`` parameter through ``<sim_node>/set_parameters``, calls ``<sim_node>/reset`` and
-waits for the pose to arrive there.  ``~/status`` (std_msgs/String, JSON, latched) tells the
-demonstration index, route, state and counts.  Everything runs on the node's clock, so with
-``use_sim_time`` it follows a simulator's ``/clock``.
+device events only (a jittered event process while the puck is pushed, noisy integer counts, one
+zero message a static period after letting go) and ``/spacenav/joy`` with every twist and on each
+button press: button 0 alone starts a demonstration, button 1 alone stops it, both discard it (see
+:mod:`umanip_ros.core.teleop.spacenav`). It steers closed loop on ``/lbr/state/pose`` toward the
+waypoints of the route it picked for the demonstration; routes, start points and the steering are
+:class:`umanip_ros.core.teleop.teacher.ScriptedTeacher`'s, the sequence of presses and pushes is
+:class:`umanip_ros.core.teleop.teleoperator.Operator`'s.  ``~/start_demo`` (std_srvs/Trigger)
+starts the next demonstration; with ``autostart`` it runs ``demonstrations`` of them back to back.
+Before each one it puts the arm at the planned start when a simulator is there: it sets the
+simulator's ``start_xy`` parameter through ``<sim_node>/set_parameters``, calls
+``<sim_node>/reset`` and waits for the pose to arrive there.  ``~/status`` (std_msgs/String, JSON,
+latched) tells the demonstration index, route, state and counts.  Everything runs on the node's
+clock, so with ``use_sim_time`` it follows a simulator's ``/clock``.
 """
 
 import json
@@ -30,11 +30,11 @@ from sensor_msgs.msg import Joy
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from umanip_ros.core import operator as op
+from umanip_ros.core.teleop import teleoperator as op
 from umanip_ros.core.errors import ConfigError
 from umanip_ros.core.task.scenario import load_scenario
-from umanip_ros.core.spacenav import SpaceMouse
-from umanip_ros.core.teacher import ScriptedTeacher
+from umanip_ros.core.teleop.spacenav import SpaceMouse
+from umanip_ros.core.teleop.teacher import ScriptedTeacher
 from umanip_ros.nodes import convert
 from umanip_ros.nodes.run import run_node
 

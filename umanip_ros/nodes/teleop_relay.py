@@ -1,26 +1,26 @@
 """``teleop_relay``: the space mouse drives the robot, and demonstrations are recorded.
 
 Every ``/spacenav/twist`` is shaped (dead band, axes, scale, speed clamp:
-:class:`umanip_ros.core.teleop.CommandShaper`) and published on ``/lbr/command/twist`` at once;
-a timer republishes the latest command at ``rate_hz`` (100 Hz) for the robot's controller, which
-expects a steady stream, and sends zero once no input has come for ``input_timeout`` s or after
-an input that is not finite.  While a demonstration is recorded, every published command and
-every ``/lbr/state/pose`` goes into its bag (:class:`umanip_ros.core.teleop.RecordingSession`):
-``<output_dir>/<session>/demo_NNN``.  The space mouse's buttons start, stop and discard
-demonstrations (``umanip_ros.core.spacenav.ButtonGestures``), and so do the services
-``~/start_demo``, ``~/stop_demo`` and ``~/discard_demo`` (std_srvs/Trigger).
+:class:`umanip_ros.core.teleop.shaping.CommandShaper`) and published on ``/lbr/command/twist`` at
+once; a timer republishes the latest command at ``rate_hz`` (100 Hz) for the robot's controller,
+which expects a steady stream, and sends zero once no input has come for ``input_timeout`` s or
+after an input that is not finite.  While a demonstration is recorded, every published command and
+every ``/lbr/state/pose`` goes into its bag
+(:class:`umanip_ros.core.teleop.recording.RecordingSession`): ``<output_dir>/<session>/demo_NNN``.
+The space mouse's buttons start, stop and discard demonstrations
+(``umanip_ros.core.teleop.spacenav.ButtonGestures``), and so do the services ``~/start_demo``,
+``~/stop_demo`` and ``~/discard_demo`` (std_srvs/Trigger).
 
-Threads: the input has a thread of its own that waits on the ``/spacenav/twist`` subscription
-alone and relays each message as it comes, without an executor round per message (the
-executor never sees that subscription).  The timer, poses and buttons share one mutually
-exclusive callback group of the executor, and a lock keeps the timer and the input thread
-apart.  Nothing on the relay's path touches the disk: messages are queued for the session's
-writer thread.  The services run in a group of their own, and ``~/stop_demo`` /
-``~/discard_demo`` answer once the writer has closed (or deleted) the bag, so a script can read
-the bag right after; they are coroutines that wait without holding the executor, so the timer
-goes on meanwhile, also under the single-threaded executor of ``rclpy.spin``.  On SIGINT /
-SIGTERM the demonstration in progress is closed as a complete bag; after ``kill -9`` only it is
-lost.
+Threads: the input has a thread of its own that waits on the ``/spacenav/twist`` subscription alone
+and relays each message as it comes, without an executor round per message (the executor never sees
+that subscription). The timer, poses and buttons share one mutually exclusive callback group of the
+executor, and a lock keeps the timer and the input thread apart.  Nothing on the relay's path
+touches the disk: messages are queued for the session's writer thread.  The services run in a group
+of their own, and ``~/stop_demo`` / ``~/discard_demo`` answer once the writer has closed (or
+deleted) the bag, so a script can read the bag right after; they are coroutines that wait without
+holding the executor, so the timer goes on meanwhile, also under the single-threaded executor of
+``rclpy.spin``. On SIGINT / SIGTERM the demonstration in progress is closed as a complete bag;
+after ``kill -9`` only it is lost.
 """
 
 import gc
@@ -45,8 +45,9 @@ from umanip_ros.core.data.schema import (
     COMMAND_TOPIC, DEFAULT_STORAGE, POSE_FRAME, POSE_TOPIC, TWIST_FIELDS)
 from umanip_ros.core.robot.control import check_positive
 from umanip_ros.core.errors import DataError, UmanipError
-from umanip_ros.core.spacenav import ButtonGestures
-from umanip_ros.core.teleop import CommandHold, CommandShaper, RecordingSession
+from umanip_ros.core.teleop.spacenav import ButtonGestures
+from umanip_ros.core.teleop.recording import RecordingSession
+from umanip_ros.core.teleop.shaping import CommandHold, CommandShaper
 from umanip_ros.nodes import convert
 from umanip_ros.nodes.run import run_node
 

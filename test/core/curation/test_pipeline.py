@@ -14,7 +14,7 @@ from umanip_ros.core.experiment import format_table, run_scenario, write_demonst
 from umanip_ros.core.curation.pipeline import curate
 from umanip_ros.core.policy import load_policy
 from umanip_ros.core.task.scenario import load_scenario
-from umanip_ros.core.teacher import generate_demonstrations
+from umanip_ros.core.teleop.teacher import generate_demonstrations
 
 SMALL = dict(uncertainty_steps=300, policy_steps=300)
 

@@ -7,11 +7,11 @@ A point mass stands in for the robot, driven the way a relay drives the real one
 import numpy as np
 import pytest
 
-from umanip_ros.core import operator as op
+from umanip_ros.core.teleop import teleoperator as op
 from umanip_ros.core.errors import UmanipError
 from umanip_ros.core.task.scenario import load_scenario
-from umanip_ros.core.spacenav import ButtonGestures, SpaceMouse
-from umanip_ros.core.teacher import ScriptedTeacher
+from umanip_ros.core.teleop.spacenav import ButtonGestures, SpaceMouse
+from umanip_ros.core.teleop.teacher import ScriptedTeacher
 
 DT = 0.01
 STALE_S = 0.2

@@ -9,10 +9,9 @@ import pytest
 
 from umanip_ros.core.errors import ConfigError, UmanipError
 from umanip_ros.core.task.scenario import Route, load_scenario
-from umanip_ros.core.teacher import (ScriptedTeacher, generate_demonstrations, teacher_policy,
-                                     to_dataset)
+from umanip_ros.core.teleop.teacher import ScriptedTeacher, generate_demonstrations, to_dataset
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 SHIPPED = sorted(p.stem for p in (REPO / 'config' / 'scenarios').glob('*.yaml'))
 
 
@@ -195,7 +194,7 @@ def test_to_dataset_stacks_demonstrations(demos):
     assert np.all(np.diff(data.episodes) >= 0)
 
 
-def test_teacher_policy_keeps_one_teacher_per_row():
+def test_teacher_policy_keeps_one_teacher_per_row(teacher_policy):
     sc = load_scenario('one_obstacle')
     policy = teacher_policy(sc, 2, route='right')
     xy = np.stack([sc.start_center_m, sc.start_center_m + [0.0, 0.01]])

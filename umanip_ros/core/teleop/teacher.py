@@ -309,22 +309,3 @@ def to_dataset(demonstrations, gap_s=1.0):
                                             for k, d in enumerate(demonstrations)]),
                    stamps_ns=np.concatenate(stamps),
                    sources=['' for _ in demonstrations])
-
-
-def teacher_policy(scenario, n, route=None, noise=0.0, seed=None, dt=None):
-    """A batched closed-loop policy of ``n`` teachers, one per row, for ``pointmass.evaluate``.
-
-    Row ``i`` is always driven by teacher ``i`` (the evaluator keeps rows fixed), each on
-    ``route`` (default: its planned route) with ``noise`` (default 0: the oracle).  ``dt``
-    should match the evaluator's step (default: one period at ``teacher.rate_hz``).
-    """
-    teachers = []
-    for i in range(int(n)):
-        t = ScriptedTeacher(scenario, seed=seed, noise=noise)
-        t.begin(i, route=route)
-        teachers.append(t)
-    dt = 1.0 / scenario.teacher.rate_hz if dt is None else float(dt)
-
-    def policy(xy):
-        return np.stack([t.command(p, dt) for t, p in zip(teachers, np.asarray(xy))])
-    return policy

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from umanip_ros.core import spacenav
+from umanip_ros.core.teleop import spacenav
 from umanip_ros.core.errors import ConfigError
-from umanip_ros.core.spacenav import ButtonGestures, SpaceMouse
+from umanip_ros.core.teleop.spacenav import ButtonGestures, SpaceMouse
 
 
 def run(mouse, velocity, seconds, poll=0.001, t0=0.0):

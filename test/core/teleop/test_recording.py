@@ -1,6 +1,5 @@
-"""The relay's command shaping and recording session, and the command safety of the policy node."""
+"""The relay's recording session: one complete bag per demonstration, crash safety."""
 
-import math
 import time
 
 import numpy as np
@@ -8,73 +7,10 @@ import pytest
 
 from umanip_ros.core.data import bag_reader
 from umanip_ros.core.data.schema import POSE_TYPE, typestore
-from umanip_ros.core.robot.control import clamp_twist, PolicyController, Watchdog
-from umanip_ros.core.errors import BagFormatError, ConfigError, DataError
-from umanip_ros.core.teleop import (
-    CommandHold, CommandShaper, default_session_name, RECORDING_DIR, RecordingSession)
+from umanip_ros.core.errors import BagFormatError, ConfigError
+from umanip_ros.core.teleop.recording import default_session_name, RECORDING_DIR, RecordingSession
 
 MS = 1_000_000
-
-
-# ------------------------------------------------------------------------------------------------
-# Clamp and watchdog
-
-
-def test_clamp_keeps_direction_and_limits_each_part():
-    v = clamp_twist([0.3, 0.4, 0.0, 0.0, 0.0, 2.0], max_linear=0.1, max_angular=0.5)
-    np.testing.assert_allclose(v, [0.06, 0.08, 0.0, 0.0, 0.0, 0.5])
-    slow = [0.01, -0.02, 0.0, 0.05, 0.0, 0.0]
-    np.testing.assert_array_equal(clamp_twist(slow, 0.1, 0.1), slow)
-
-
-def test_watchdog_is_stale_before_any_input_after_the_timeout_and_on_a_clock_jump_back():
-    dog = Watchdog(0.1)
-    assert not dog.fresh(0)
-    dog.feed(1000 * MS)
-    assert dog.fresh(1000 * MS) and dog.fresh(1100 * MS)
-    assert not dog.fresh(1101 * MS)
-    assert not dog.fresh(999 * MS)   # the clock went back: stale until the next input
-    with pytest.raises(ConfigError, match='timeout'):
-        Watchdog(0.0)
-
-
-# ------------------------------------------------------------------------------------------------
-# Command shaping
-
-
-def test_shaper_applies_dead_band_axes_scale_and_clamp_in_that_order():
-    shaper = CommandShaper(linear_scale=2.0, angular_scale=0.5, dead_band=0.01, max_linear=0.1,
-                           max_angular=1.0, axes=('vx', 'vy', 'wz'))
-    out = shaper.shape([0.03, 0.005, 0.04, 0.2, 0.0, -0.4])
-    # vy is in the dead band, vz and wx are not passed on, vx doubled, wz halved.
-    np.testing.assert_allclose(out, [0.06, 0.0, 0.0, 0.0, 0.0, -0.2])
-    fast = shaper.shape([0.3, 0.4, 0.0, 0.0, 0.0, 0.0])
-    np.testing.assert_allclose(fast, [0.06, 0.08, 0.0, 0.0, 0.0, 0.0])
-    assert math.isclose(np.linalg.norm(fast[:3]), 0.1)
-
-
-def test_shaper_refuses_non_finite_input_and_bad_parameters_by_name():
-    shaper = CommandShaper()
-    with pytest.raises(DataError, match='finite'):
-        shaper.shape([float('nan'), 0, 0, 0, 0, 0])
-    for kwargs, name in (({'linear_scale': 0}, 'linear_scale'), ({'dead_band': -1}, 'dead_band'),
-                         ({'max_angular': float('inf')}, 'max_angular'),
-                         ({'axes': ['vx', 'vq']}, 'axes')):
-        with pytest.raises(ConfigError, match=name):
-            CommandShaper(**kwargs)
-
-
-def test_hold_gives_the_latest_command_while_fresh_and_zero_after():
-    hold = CommandHold(0.1)
-    cmd = np.array([0.05, 0, 0, 0, 0, 0])
-    assert not hold.current(0)[1]
-    hold.update(10 * MS, cmd)
-    np.testing.assert_array_equal(hold.current(60 * MS)[0], cmd)
-    command, fresh = hold.current(111 * MS)
-    assert not fresh and not command.any()
-    hold.update(200 * MS, cmd)
-    hold.clear()
-    assert not hold.current(200 * MS)[0].any()
 
 
 # ------------------------------------------------------------------------------------------------
@@ -218,66 +154,6 @@ def test_recorded_commands_are_the_bag_commands(tmp_path):
     np.testing.assert_allclose(streams.commands[:, 0], 0.07)
     assert streams.command_stamps_ns[0] == 10 ** 18 + MS
     assert streams.pose_stamps_ns[0] == 10 ** 18
-
-
-# ------------------------------------------------------------------------------------------------
-# The policy node's logic
-
-
-class _Fixed:
-    """A stand-in policy: action = gain * state, names as the pipeline saves them."""
-
-    state_names_ = ('x', 'y')
-    action_names_ = ('vx', 'vy')
-    n_features_in_, n_actions_ = 2, 2
-
-    def __init__(self, gain=1.0):
-        self.gain = gain
-
-    def predict(self, state):
-        return self.gain * np.asarray(state)
-
-
-def test_policy_controller_maps_names_clamps_and_zeroes_when_stale_or_bad():
-    ctl = PolicyController(_Fixed(gain=1.0), max_linear=0.1, max_angular=0.1,
-                           pose_timeout_s=0.1)
-    assert ctl.command(0)[1] == 'no pose'
-    assert ctl.pose(0, [0.03, -0.04, 0.3, 1, 0, 0, 0]) is None
-    twist, status = ctl.command(50 * MS)
-    np.testing.assert_allclose(twist, [0.03, -0.04, 0, 0, 0, 0])
-    assert status == 'ok'
-    ctl.pose(60 * MS, [0.6, 0.8, 0.3, 1, 0, 0, 0])
-    twist, status = ctl.command(70 * MS)
-    np.testing.assert_allclose(twist, [0.06, 0.08, 0, 0, 0, 0])
-    assert status == 'clamped'
-    twist, status = ctl.command(161 * MS)
-    assert status == 'stale' and not twist.any()
-    assert 'finite' in ctl.pose(200 * MS, [float('nan'), 0, 0.3, 1, 0, 0, 0])
-    assert ctl.command(200 * MS)[1] == 'no pose'
-    assert 'frame_id' in ctl.pose(300 * MS, [0, 0, 0.3, 1, 0, 0, 0], frame_id='world')
-
-
-def test_policy_controller_reads_other_state_and_action_names():
-    class Yz(_Fixed):
-        state_names_ = ('y', 'z')
-        action_names_ = ('vz', 'wz')
-
-    ctl = PolicyController(Yz(0.1), 1.0, 1.0, 0.1)
-    ctl.pose(0, [9.0, 0.2, 0.3, 1, 0, 0, 0])
-    np.testing.assert_allclose(ctl.command(0)[0], [0, 0, 0.02, 0, 0, 0.03])
-
-    class Nameless(_Fixed):
-        state_names_ = action_names_ = None
-        n_features_in_ = 3
-
-    with pytest.raises(ConfigError, match='state_names'):
-        PolicyController(Nameless(), 1.0, 1.0, 0.1)
-
-    class Unknown(_Fixed):
-        action_names_ = ('vx', 'speed')
-
-    with pytest.raises(ConfigError, match='action_names'):
-        PolicyController(Unknown(), 1.0, 1.0, 0.1)
 
 
 def test_a_leftover_of_a_crash_is_reported_and_never_overwritten(tmp_path):

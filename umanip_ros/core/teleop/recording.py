@@ -1,24 +1,14 @@
-"""The teleop relay's logic: shaping space-mouse input into commands, and recording demonstrations.
+"""Recording demonstrations: one bag per demonstration in a session folder, never half-written.
 
-Command shaping (:class:`CommandShaper`): ``/spacenav/twist`` carries the driver's output, the
-puck's normalised deflection times the driver's ``linear_scale`` / ``angular_scale`` (with the
-0.15 the scripted teacher emulates, full deflection is about 0.1 m/s, so the twist is already in
-m/s and rad/s).  Each input component below ``dead_band`` becomes zero, the axes not listed in
-``axes`` are dropped, the linear part is multiplied by the relay's ``linear_scale`` and the
-angular part by its ``angular_scale`` (default 1: the driver's units are taken as m/s, rad/s),
-and the result is clamped to ``max_linear`` / ``max_angular``
-(:func:`umanip_ros.core.robot.control.clamp_twist`).  :class:`CommandHold` keeps the latest shaped
-command and gives zero once the input is older than ``input_timeout``.
-
-Recording (:class:`RecordingSession`): a session is a folder ``<output_dir>/<session>/`` with one
-bag per demonstration, ``demo_000``, ``demo_001``, ...  A demonstration in progress is written to
+A session is a folder ``<output_dir>/<session>/`` with one bag per demonstration, ``demo_000``,
+``demo_001``, ...  A demonstration in progress is written to
 ``<output_dir>/.recording/<session>/demo_NNN`` and moved into the session folder only once its bag
 is closed (``metadata.yaml`` written, files flushed to disk), so the session folder only ever holds
 complete, readable bags: a crash (``kill -9``, power loss) costs at most the demonstration in
 progress.  All disk work happens in one writer thread fed by a queue; the calls a node makes on
 its control path only append to that queue and never wait for the disk.  The space mouse's
-button gestures (``umanip_ros.core.spacenav.ButtonGestures``: start, stop, discard) map onto the
-session through :meth:`RecordingSession.apply`.
+button gestures (``umanip_ros.core.teleop.spacenav.ButtonGestures``: start, stop, discard) map
+onto the session through :meth:`RecordingSession.apply`.
 """
 
 from concurrent.futures import Future
@@ -31,101 +21,16 @@ import shutil
 import threading
 import time
 
-import numpy as np
-
-from umanip_ros.core.data.schema import (
-    COMMAND_TOPIC, DEFAULT_STORAGE, field_columns, POSE_TOPIC, POSE_TYPE, storage_plugin,
-    TWIST_FIELDS)
 from umanip_ros.core.data.bag_writer import DemoBagWriter
-from umanip_ros.core.robot.control import (
-    check_non_negative, check_positive, clamp_twist, Watchdog, ZERO_TWIST)
-from umanip_ros.core.errors import BagFormatError, ConfigError, DataError, UmanipError
-from umanip_ros.core.spacenav import GESTURE_DISCARD, GESTURE_START, GESTURE_STOP
+from umanip_ros.core.data.schema import (
+    COMMAND_TOPIC, DEFAULT_STORAGE, POSE_TOPIC, POSE_TYPE, storage_plugin)
+from umanip_ros.core.errors import BagFormatError, ConfigError, UmanipError
+from umanip_ros.core.teleop.spacenav import GESTURE_DISCARD, GESTURE_START, GESTURE_STOP
 
 DEMO_PREFIX = 'demo_'
 RECORDING_DIR = '.recording'
 _DEMO_NAME = re.compile(r'^demo_(\d+)$')
 _SESSION_NAME = re.compile(r'^[A-Za-z0-9][A-Za-z0-9_.-]*$')
-
-
-# ------------------------------------------------------------------------------------------------
-# Command shaping
-
-
-class CommandShaper:
-    """Space-mouse twist in, robot twist command out.
-
-    Parameters
-    ----------
-    linear_scale : float
-        Linear command (m/s) per unit of linear input.
-    angular_scale : float
-        Angular command (rad/s) per unit of angular input.
-    dead_band : float
-        Input components with a magnitude below this (input units) are zero: a hand resting on
-        the puck never holds it exactly at zero.
-    max_linear, max_angular : float
-        Speed limits (norms), m/s and rad/s.
-    axes : sequence of str
-        The twist fields (``TWIST_FIELDS``) passed on; the others are always zero, e.g.
-        ``('vx', 'vy')`` for the paper's motions in the table plane.
-    """
-
-    def __init__(self, linear_scale=1.0, angular_scale=1.0, dead_band=0.005, max_linear=0.1,
-                 max_angular=0.1, axes=TWIST_FIELDS):
-        self.linear_scale = check_positive(linear_scale, 'linear_scale')
-        self.angular_scale = check_positive(angular_scale, 'angular_scale')
-        self.dead_band = check_non_negative(dead_band, 'dead_band')
-        self.max_linear = check_positive(max_linear, 'max_linear')
-        self.max_angular = check_positive(max_angular, 'max_angular')
-        self.axes, columns = field_columns(axes, TWIST_FIELDS, 'axes')
-        gain = np.zeros(6)
-        gain[:3], gain[3:] = self.linear_scale, self.angular_scale
-        mask = np.zeros(6, dtype=bool)
-        mask[columns] = True
-        self._gain = np.where(mask, gain, 0.0)
-
-    def shape(self, twist6):
-        """The command for one input twist ``(vx, vy, vz, wx, wy, wz)``.
-
-        Raises
-        ------
-        DataError
-            The input is not six finite numbers.
-        """
-        u = np.asarray(twist6, dtype=np.float64).reshape(-1)
-        if u.shape != (6,) or not np.isfinite(u).all():
-            raise DataError(f'twist: expected 6 finite numbers, got {np.asarray(twist6)!r}')
-        u = np.where(np.abs(u) < self.dead_band, 0.0, u)
-        return clamp_twist(u * self._gain, self.max_linear, self.max_angular)
-
-
-class CommandHold:
-    """The latest command and its age: zero once the input is older than ``timeout_s``."""
-
-    def __init__(self, timeout_s):
-        self.watchdog = Watchdog(check_positive(timeout_s, 'input_timeout'))
-        self._command = ZERO_TWIST.copy()
-
-    def update(self, t_ns, command):
-        """A new command, received at ``t_ns``."""
-        self._command = command
-        self.watchdog.feed(t_ns)
-
-    def clear(self):
-        """Zero from now on, until the next :meth:`update` (a bad input was received)."""
-        self._command = ZERO_TWIST.copy()
-        self.watchdog.reset()
-
-    def current(self, now_ns):
-        """``(command, fresh)`` at ``now_ns``: the latest command, or zeros if it is stale."""
-        if self.watchdog.fresh(now_ns):
-            return self._command, True
-        return ZERO_TWIST, False
-
-
-# ------------------------------------------------------------------------------------------------
-# Recording
 
 
 @dataclass

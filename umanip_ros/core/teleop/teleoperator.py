@@ -1,20 +1,19 @@
 """A scripted person demonstrating with a space mouse: buttons, steering, letting go.
 
-:class:`Operator` strings the pieces together the way the paper's operator worked: press the
-start button (:data:`spacenav.BUTTON_START`), wait a moment, push the puck towards the route's
-waypoints and the goal -- the steering is :class:`umanip_ros.core.teacher.ScriptedTeacher`'s,
-the device and driver are :class:`umanip_ros.core.spacenav.SpaceMouse` -- let go in the goal,
-and press the stop button; a demonstration that has not arrived after ``timeout_s`` is
-discarded with both buttons.  It is a clocked state machine with no ROS in it: the
-``scripted_teacher`` node calls :meth:`Operator.poll` with its clock and the measured
-end-effector position and publishes what it returns.
+:class:`Operator` strings the pieces together the way the paper's operator worked: press the start
+button (:data:`spacenav.BUTTON_START`), wait a moment, push the puck towards the route's waypoints
+and the goal -- the steering is :class:`.teacher.ScriptedTeacher`'s, the device and driver are
+:class:`.spacenav.SpaceMouse` -- let go in the goal, and press the stop button; a demonstration
+that has not arrived after ``timeout_s`` is discarded with both buttons.  It is a clocked state
+machine with no ROS in it: the ``scripted_teacher`` node calls :meth:`Operator.poll` with its clock
+and the measured end-effector position and publishes what it returns.
 """
 
 from dataclasses import dataclass
 
 import numpy as np
 
-from umanip_ros.core import spacenav
+from umanip_ros.core.teleop import spacenav
 from umanip_ros.core.errors import ConfigError, UmanipError
 
 STATE_IDLE = 'idle'          # no demonstration planned

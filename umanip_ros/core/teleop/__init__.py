@@ -1,0 +1,1 @@
+"""Teleoperation: the space mouse, command shaping, recording, the scripted teacher (layer 3)."""

@@ -1,0 +1,91 @@
+"""Shaping space-mouse input into robot commands, and holding the latest one.
+
+``/spacenav/twist`` carries the driver's output, the puck's normalised deflection times the
+driver's ``linear_scale`` / ``angular_scale`` (with the 0.15 the scripted teacher emulates, full
+deflection is about 0.1 m/s, so the twist is already in m/s and rad/s).  :class:`CommandShaper`
+sets each input component below ``dead_band`` to zero, drops the axes not listed in ``axes``,
+multiplies the linear part by its ``linear_scale`` and the angular part by its ``angular_scale``
+(default 1: the driver's units are taken as m/s, rad/s), and clamps the result to
+``max_linear`` / ``max_angular`` (:func:`umanip_ros.core.robot.control.clamp_twist`).
+:class:`CommandHold` keeps the latest shaped command and gives zero once the input is older than
+``input_timeout``.
+"""
+
+import numpy as np
+
+from umanip_ros.core.data.schema import field_columns, TWIST_FIELDS
+from umanip_ros.core.errors import DataError
+from umanip_ros.core.robot.control import (
+    check_non_negative, check_positive, clamp_twist, Watchdog, ZERO_TWIST)
+
+
+class CommandShaper:
+    """Space-mouse twist in, robot twist command out.
+
+    Parameters
+    ----------
+    linear_scale : float
+        Linear command (m/s) per unit of linear input.
+    angular_scale : float
+        Angular command (rad/s) per unit of angular input.
+    dead_band : float
+        Input components with a magnitude below this (input units) are zero: a hand resting on
+        the puck never holds it exactly at zero.
+    max_linear, max_angular : float
+        Speed limits (norms), m/s and rad/s.
+    axes : sequence of str
+        The twist fields (``TWIST_FIELDS``) passed on; the others are always zero, e.g.
+        ``('vx', 'vy')`` for the paper's motions in the table plane.
+    """
+
+    def __init__(self, linear_scale=1.0, angular_scale=1.0, dead_band=0.005, max_linear=0.1,
+                 max_angular=0.1, axes=TWIST_FIELDS):
+        self.linear_scale = check_positive(linear_scale, 'linear_scale')
+        self.angular_scale = check_positive(angular_scale, 'angular_scale')
+        self.dead_band = check_non_negative(dead_band, 'dead_band')
+        self.max_linear = check_positive(max_linear, 'max_linear')
+        self.max_angular = check_positive(max_angular, 'max_angular')
+        self.axes, columns = field_columns(axes, TWIST_FIELDS, 'axes')
+        gain = np.zeros(6)
+        gain[:3], gain[3:] = self.linear_scale, self.angular_scale
+        mask = np.zeros(6, dtype=bool)
+        mask[columns] = True
+        self._gain = np.where(mask, gain, 0.0)
+
+    def shape(self, twist6):
+        """The command for one input twist ``(vx, vy, vz, wx, wy, wz)``.
+
+        Raises
+        ------
+        DataError
+            The input is not six finite numbers.
+        """
+        u = np.asarray(twist6, dtype=np.float64).reshape(-1)
+        if u.shape != (6,) or not np.isfinite(u).all():
+            raise DataError(f'twist: expected 6 finite numbers, got {np.asarray(twist6)!r}')
+        u = np.where(np.abs(u) < self.dead_band, 0.0, u)
+        return clamp_twist(u * self._gain, self.max_linear, self.max_angular)
+
+
+class CommandHold:
+    """The latest command and its age: zero once the input is older than ``timeout_s``."""
+
+    def __init__(self, timeout_s):
+        self.watchdog = Watchdog(check_positive(timeout_s, 'input_timeout'))
+        self._command = ZERO_TWIST.copy()
+
+    def update(self, t_ns, command):
+        """A new command, received at ``t_ns``."""
+        self._command = command
+        self.watchdog.feed(t_ns)
+
+    def clear(self):
+        """Zero from now on, until the next :meth:`update` (a bad input was received)."""
+        self._command = ZERO_TWIST.copy()
+        self.watchdog.reset()
+
+    def current(self, now_ns):
+        """``(command, fresh)`` at ``now_ns``: the latest command, or zeros if it is stale."""
+        if self.watchdog.fresh(now_ns):
+            return self._command, True
+        return ZERO_TWIST, False
