@@ -54,7 +54,7 @@ def run_size(n, variant):
 
 
 def run_pipeline():
-    from umanip_ros.core.experiment import write_demonstration_bags
+    from umanip_ros.core.evaluation.experiment import write_demonstration_bags
     from umanip_ros.core.curation.pipeline import curate
     from umanip_ros.core.task.scenario import load_scenario
     from umanip_ros.core.teleop.teacher import generate_demonstrations

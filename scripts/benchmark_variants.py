@@ -18,7 +18,7 @@ import time
 
 def main():
     sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    from umanip_ros.core.pointmass import evaluate
+    from umanip_ros.core.evaluation.pointmass import evaluate
     from umanip_ros.core.policy import BCPolicy
     from umanip_ros.core.curation.resolver import ConflictResolver
     from umanip_ros.core.task.scenario import load_scenario

@@ -66,7 +66,7 @@ def cmd_curate(args):
 
 
 def cmd_generate(args):
-    from umanip_ros.core.experiment import write_demonstration_bags
+    from umanip_ros.core.evaluation.experiment import write_demonstration_bags
     from umanip_ros.core.task.scenario import load_scenario
     from umanip_ros.core.teleop.teacher import generate_demonstrations
     scenario = load_scenario(args.scenario)
@@ -108,7 +108,7 @@ def cmd_demo(args):
 
 
 def cmd_demo_offline(args):
-    from umanip_ros.core.experiment import format_table, run_scenario
+    from umanip_ros.core.evaluation.experiment import format_table, run_scenario
     from umanip_ros.core.curation.report import write_json
     from umanip_ros.core.task.scenario import load_scenario
     from umanip_ros.demo import prepare_out

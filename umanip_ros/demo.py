@@ -1,19 +1,19 @@
 """``umanip demo``: the paper's experiments end to end over real ROS 2 topics, in simulation.
 
 For each scenario the demo starts the graph (``iiwa_sim`` publishing ``/clock`` faster than real
-time, ``ee_pose``, ``scripted_teacher``, ``teleop_relay`` and ``curator``, every node on sim
-time), lets the scripted teacher record the demonstrations through the relay's buttons, calls
+time, ``ee_pose``, ``scripted_teacher``, ``teleop_relay`` and ``curator``, every node on sim time),
+lets the scripted teacher record the demonstrations through the relay's buttons, calls
 ``/curator/resolve_conflicts`` on the recorded session (which trains the behavioural-cloning
-policies on the curated and on the raw data), trains a mixture-density policy on the raw data,
-and then drives the simulated arm with the ``policy`` node from the evaluator's start points:
-``/iiwa_sim/reset`` puts the arm at a start, ``/policy/enable`` switches the policy on, and a
-trial ends at the goal (success), at the first contact on ``/lbr/sim/contact`` (collision) or
-after ``evaluation.timeout_s`` of sim time (timeout; :mod:`umanip_ros.core.trials`).  The nodes
-run as separate processes (the default: on 2 cores the only way to run faster than real time)
-or all in this process on one :class:`MultiThreadedExecutor` (``--embedded``).  The demo uses
-its own ``ROS_DOMAIN_ID`` and keeps discovery on the loopback interface, for itself and its
-child processes.  The relay stays out of the
-evaluation graph: it would republish its (zero) command beside the policy's.
+policies on the curated and on the raw data), trains a mixture-density policy on the raw data, and
+then drives the simulated arm with the ``policy`` node from the evaluator's start points:
+``/iiwa_sim/reset`` puts the arm at a start, ``/policy/enable`` switches the policy on, and a trial
+ends at the goal (success), at the first contact on ``/lbr/sim/contact`` (collision) or after
+``evaluation.timeout_s`` of sim time (timeout; :mod:`umanip_ros.core.evaluation.trials`). The nodes
+run as separate processes (the default: on 2 cores the only way to run faster than real time) or
+all in this process on one :class:`MultiThreadedExecutor` (``--embedded``). The demo uses its own
+``ROS_DOMAIN_ID`` and keeps discovery on the loopback interface, for itself and its child
+processes.  The relay stays out of the evaluation graph: it would republish its (zero) command
+beside the policy's.
 """
 
 import json
@@ -32,9 +32,9 @@ from umanip_ros.core.curation import plots, report
 from umanip_ros.core.data import bag_reader
 from umanip_ros.core.curation.params import CurationParams
 from umanip_ros.core.errors import ConfigError, UmanipError
-from umanip_ros.core.pointmass import evaluation_starts
+from umanip_ros.core.evaluation.pointmass import evaluation_starts
 from umanip_ros.core.policy import MDNPolicy
-from umanip_ros.core.trials import Trial, format_table, summarize
+from umanip_ros.core.evaluation.trials import Trial, format_table, summarize
 
 #: Section IV of the paper: success over 20 real-robot trials (the offline demo's numbers).
 PAPER_RESULTS = {'one_obstacle': {'raw': 0.60, 'curated': 1.00},

@@ -12,7 +12,7 @@ from std_srvs.srv import Trigger
 from umanip_ros.core import paths
 from umanip_ros.core.curation.params import CurationParams
 from umanip_ros.core.errors import ConfigError
-from umanip_ros.core.experiment import write_demonstration_bags
+from umanip_ros.core.evaluation.experiment import write_demonstration_bags
 from umanip_ros.core.policy import load_policy
 from umanip_ros.core.task.scenario import load_scenario
 from umanip_ros.core.teleop.teacher import generate_demonstrations

@@ -10,7 +10,8 @@ from umanip_ros import cli
 from umanip_ros.core.data import bag_reader
 from umanip_ros.core.curation.params import CurationParams
 from umanip_ros.core.errors import ConfigError
-from umanip_ros.core.experiment import format_table, run_scenario, write_demonstration_bags
+from umanip_ros.core.evaluation.experiment import (
+    format_table, run_scenario, write_demonstration_bags)
 from umanip_ros.core.curation.pipeline import curate
 from umanip_ros.core.policy import load_policy
 from umanip_ros.core.task.scenario import load_scenario

@@ -1,11 +1,11 @@
-"""Tests of the trial bookkeeping (umanip_ros.core.trials), on known answers."""
+"""Tests of the trial bookkeeping (umanip_ros.core.evaluation.trials), on known answers."""
 
 import numpy as np
 import pytest
 
 from umanip_ros.core.errors import DataError
 from umanip_ros.core.task.scenario import load_scenario
-from umanip_ros.core.trials import Trial, format_table, summarize
+from umanip_ros.core.evaluation.trials import Trial, format_table, summarize
 
 
 @pytest.fixture(scope='module')

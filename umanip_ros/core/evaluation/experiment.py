@@ -19,10 +19,10 @@ from umanip_ros.core.curation import plots
 from umanip_ros.core.data import bag_reader, bag_writer
 from umanip_ros.core.curation.params import CurationParams
 from umanip_ros.core.curation.pipeline import curate
-from umanip_ros.core.pointmass import evaluate
+from umanip_ros.core.evaluation.pointmass import evaluate
 from umanip_ros.core.policy import MDNPolicy, load_policy
 from umanip_ros.core.teleop.teacher import generate_demonstrations
-from umanip_ros.core.trials import format_table as _format_table
+from umanip_ros.core.evaluation.trials import format_table as _format_table
 
 POLICIES = ('raw', 'paper', 'curated', 'mdn')
 

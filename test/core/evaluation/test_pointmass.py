@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from umanip_ros.core.errors import DataError
-from umanip_ros.core.pointmass import evaluate, evaluation_starts
+from umanip_ros.core.evaluation.pointmass import evaluate, evaluation_starts
 from umanip_ros.core.task.scenario import load_scenario
 from umanip_ros.core.teleop.teacher import ScriptedTeacher
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 
 
 def scenario(name, **evaluation):

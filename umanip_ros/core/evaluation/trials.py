@@ -5,15 +5,15 @@ A trial starts with the arm at rest at a start point and the policy switched on;
 anything, as a ``collision`` at the first contact report, and as a ``timeout`` once
 ``evaluation.timeout_s`` of (sim) time has passed.  :class:`Trial` classifies one trial from the
 stream of poses and contact reports; :func:`summarize` turns finished trials into the
-:class:`umanip_ros.core.pointmass.EvaluationResult` that the offline evaluator returns, so the
-tables and plots of both are the same (stalls are timeouts that barely moved during the last
+:class:`umanip_ros.core.evaluation.pointmass.EvaluationResult` that the offline evaluator returns,
+so the tables and plots of both are the same (stalls are timeouts that barely moved during the last
 ``evaluation.stall_window_s``, as there).
 """
 
 import numpy as np
 
 from umanip_ros.core.errors import DataError
-from umanip_ros.core.pointmass import STALL_SPEED_FRACTION, EvaluationResult
+from umanip_ros.core.evaluation.pointmass import STALL_SPEED_FRACTION, EvaluationResult
 
 
 class Trial:
