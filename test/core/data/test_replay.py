@@ -6,7 +6,7 @@ import pytest
 from umanip_ros.core.data import bag_writer
 from umanip_ros.core.data.schema import COMMAND_TOPIC, COMMAND_TYPE, POSE_TOPIC, typestore
 from umanip_ros.core.errors import BagFormatError, ConfigError
-from umanip_ros.core.data.replay import BagPlayback, check_rate, Pacer, Playback
+from umanip_ros.core.data.replay import BagPlayback, Pacer, Playback
 
 T0 = 1_700_000_000 * 10 ** 9
 # Irregular command times (ms after T0) so that a schedule that ignores them shows.
@@ -80,7 +80,7 @@ def test_pacer_waits_for_each_due_time_and_shifts_the_rest_after_a_stall():
 def test_bad_rate_and_bad_bags_are_refused_by_name(bag, tmp_path):
     for rate in (0, -1.0, float('nan'), True):
         with pytest.raises(ConfigError, match='rate'):
-            check_rate(rate)
+            Playback(BagPlayback(bag), rate=rate)
     with pytest.raises(BagFormatError, match='no such'):
         BagPlayback(tmp_path / 'missing')
     bag_writer.write_demonstration(tmp_path / 'demo_001', [T0], [[0, 0, 0, 0, 0, 0, 1]],

@@ -7,6 +7,7 @@ two agree.  The paper's values are tau 0.4, m 6, r 0.1 and a KDE bandwidth of 0.
 import dataclasses
 from dataclasses import dataclass, field
 
+from umanip_ros.core import checks
 from umanip_ros.core.errors import ConfigError
 
 #: ``'consistent'`` (the default) or ``'paper'`` (exactly Algorithm 1); see ``resolver``.
@@ -31,22 +32,14 @@ class CurationParams:
     policy_steps: int = 3000
 
     def validate(self):
+        """Check every field (:mod:`umanip_ros.core.checks`); returns self."""
         for name in ('tau', 'm', 'r', 'bandwidth'):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
-                raise ConfigError(f'parameter {name!r} must be a positive number, got {value!r}')
+            checks.positive(getattr(self, name), name)
         for name in ('min_samples', 'max_passes', 'uncertainty_steps', 'policy_steps'):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ConfigError(f'parameter {name!r} must be an integer >= 1, got {value!r}')
-        if self.variant not in VARIANTS:
-            raise ConfigError(f"parameter 'variant' must be one of {list(VARIANTS)}, "
-                              f'got {self.variant!r}')
+            checks.integer(getattr(self, name), name)
+        checks.one_of(self.variant, 'variant', VARIANTS)
         for name in ('state_names', 'action_names'):
-            value = getattr(self, name)
-            if not value or not all(isinstance(v, str) for v in value):
-                raise ConfigError(f'parameter {name!r} must be a non-empty list of field names, '
-                                  f'got {value!r}')
+            checks.names(getattr(self, name), name)
         return self
 
     def to_dict(self):

@@ -30,8 +30,8 @@ from scipy.spatial import cKDTree
 from sklearn.cluster import DBSCAN
 from sklearn.neighbors import KernelDensity
 
+from umanip_ros.core import checks
 from umanip_ros.core.curation.params import VARIANTS
-from umanip_ros.core.errors import ConfigError
 from umanip_ros.core.policy.normalize import Normalizer, check_xy
 from umanip_ros.core.curation.uncertainty import AleatoricUncertainty
 
@@ -330,15 +330,9 @@ class ConflictResolver:
 
     def _check_params(self):
         for name in ('tau', 'm', 'r', 'bandwidth'):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
-                raise ConfigError(f'parameter {name!r} must be a positive number, got {value!r}')
-        if not (isinstance(self.min_samples, (int, np.integer)) and self.min_samples >= 1):
-            raise ConfigError(f"parameter 'min_samples' must be an integer >= 1, "
-                              f'got {self.min_samples!r}')
-        if self.variant not in VARIANTS:
-            raise ConfigError(f"parameter 'variant' must be one of {VARIANTS}, "
-                              f'got {self.variant!r}')
+            checks.positive(getattr(self, name), name)
+        checks.integer(self.min_samples, 'min_samples')
+        checks.one_of(self.variant, 'variant', VARIANTS)
 
     def fit(self, states, actions, episodes=None):
         """Find the conflicts in (states, actions) and decide what to keep; returns self."""
@@ -367,8 +361,6 @@ class ConflictResolver:
             u = estimator.fit(zs[idx], za[idx]).uncertainty(zs[idx])
             if p == 0:
                 self.uncertainty_ = u
-            self.final_uncertainty_ = np.full(n, np.nan)
-            self.final_uncertainty_[idx] = u
             uncertain = select_uncertain(u, self.tau)
             local = cluster_uncertain(zs[idx], uncertain, radius, self.min_samples)
             removed_before = int(np.sum(~keep))

@@ -23,11 +23,12 @@ from rosbags.serde import SerdeError
 from rosbags.typesys import TypesysError
 import yaml
 
+from umanip_ros.core import checks
 from umanip_ros.core.data.dataset import Dataset
 from umanip_ros.core.data.schema import (
     COMMAND_TOPIC, COMMAND_TYPE, CURATED_KEY, DEFAULT_ACTION, DEFAULT_STATE, field_columns,
     MAX_GAP_S, POSE_FIELDS, POSE_FRAME, POSE_TOPIC, POSE_TYPE, TWIST_FIELDS, typestore)
-from umanip_ros.core.errors import BagFormatError, ConfigError
+from umanip_ros.core.errors import BagFormatError
 
 _LOG = logging.getLogger(__name__)
 
@@ -380,12 +381,7 @@ def read_dataset(paths, state_names=DEFAULT_STATE, action_names=DEFAULT_ACTION,
     """
     state_names, state_cols = field_columns(state_names, POSE_FIELDS, 'state_names')
     action_names, action_cols = field_columns(action_names, TWIST_FIELDS, 'action_names')
-    try:
-        max_gap_s = float(max_gap_s)
-    except (TypeError, ValueError):
-        max_gap_s = float('nan')
-    if not np.isfinite(max_gap_s) or max_gap_s <= 0:
-        raise ConfigError(f'max_gap_s: expected a positive number of seconds, got {max_gap_s}')
+    max_gap_s = checks.positive(max_gap_s, 'max_gap_s')
     bags = find_bags(paths)
     states, actions, episodes, stamps, sources = [], [], [], [], []
     for bag in bags:

@@ -15,10 +15,10 @@ knows about ROS: the node waits and publishes.
 """
 
 from dataclasses import dataclass
-import math
 
 from rosbags.highlevel import AnyReader
 
+from umanip_ros.core import checks
 from umanip_ros.core.data import bag_reader
 from umanip_ros.core.data.schema import typestore
 from umanip_ros.core.errors import BagFormatError, ConfigError
@@ -32,15 +32,6 @@ class Message:
     topic: str
     msgtype: str
     data: bytes
-
-
-def check_rate(rate):
-    """The playback rate factor: a positive finite number (2 plays twice as fast)."""
-    if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not math.isfinite(rate) \
-            or rate <= 0:
-        raise ConfigError(f"parameter 'rate' must be a positive number (1.0 is the recorded "
-                          f'speed), got {rate!r}')
-    return float(rate)
 
 
 class BagPlayback:
@@ -156,7 +147,7 @@ class Playback:
 
     def __init__(self, source, rate=1.0, loop=False):
         self.source = source
-        self.rate = check_rate(rate)
+        self.rate = checks.positive(rate, 'rate')
         self.loop = bool(loop)
         span_ns = source.end_ns - source.start_ns
         n = source.message_count

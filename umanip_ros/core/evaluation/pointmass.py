@@ -15,7 +15,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from umanip_ros.core.errors import ConfigError, DataError
+from umanip_ros.core import checks
+from umanip_ros.core.errors import DataError
+from umanip_ros.core.robot.control import clamp_norm
 
 OUTCOMES = ('success', 'collision', 'timeout')
 STALL_SPEED_FRACTION = 0.05
@@ -75,10 +77,8 @@ def evaluation_starts(scenario, n_trials=None, seed=None):
     own, so they differ from the teacher's start points even where the seeds coincide.
     """
     ev = scenario.evaluation
-    n = ev.trials if n_trials is None else int(n_trials)
-    seed = ev.seed if seed is None else int(seed)
-    if n < 1 or seed < 0:
-        raise ConfigError(f'evaluation: expected n_trials >= 1 and seed >= 0, got {n} and {seed}')
+    n = ev.trials if n_trials is None else checks.integer(n_trials, 'n_trials')
+    seed = ev.seed if seed is None else checks.integer(seed, 'seed', low=0)
     return scenario.sample_starts(n, np.random.default_rng([seed, STREAM_EVAL]))
 
 
@@ -116,9 +116,7 @@ def evaluate(policy_fn, scenario, n_trials=None, seed=None, starts=None, dt=None
         raise DataError(f'evaluate: starts must be an (N, 2) array of metres, got {starts.shape}')
     if not np.all(np.isfinite(starts)):
         raise DataError('evaluate: starts holds NaN or inf')
-    dt = 1.0 / scenario.teacher.rate_hz if dt is None else float(dt)
-    if not dt > 0:
-        raise ConfigError(f'evaluate: dt: expected a positive period in s, got {dt}')
+    dt = 1.0 / scenario.teacher.rate_hz if dt is None else checks.positive(dt, 'dt')
 
     n = len(starts)
     steps = int(math.ceil(ev.timeout_s / dt - 1e-9))
@@ -146,9 +144,7 @@ def evaluate(policy_fn, scenario, n_trials=None, seed=None, starts=None, dt=None
                             f'expected ({n}, 2) velocities in m/s')
         if not np.all(np.isfinite(v[active])):
             raise DataError(f'evaluate: policy_fn returned NaN or inf at step {k}')
-        speed = np.linalg.norm(v, axis=1)
-        too_fast = speed > ev.max_speed
-        v[too_fast] *= (ev.max_speed / speed[too_fast])[:, None]
+        v = clamp_norm(v, ev.max_speed)
         v[~active] = 0.0
         pos = pos + v * dt
         history[k % keep] = pos

@@ -16,6 +16,7 @@ import os
 
 import numpy as np
 
+from umanip_ros.core import checks
 from umanip_ros.core.errors import ConfigError, DataError, UmanipError
 from umanip_ros.core.policy.normalize import check_xy, Normalizer
 
@@ -44,21 +45,14 @@ class _Policy:
                            for h in hidden)):
             raise ConfigError(f'{type(self).__name__}: hidden must be a sequence of positive '
                               f'integers (layer widths), got {hidden!r}')
+        owner = type(self).__name__
         for name in ('steps', 'batch_size'):
-            value = getattr(self, name)
-            if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
-                raise ConfigError(f'{type(self).__name__}: {name} must be a positive integer, '
-                                  f'got {value!r}')
-        if not (isinstance(self.lr, (int, float)) and math.isfinite(self.lr) and self.lr > 0):
-            raise ConfigError(f'{type(self).__name__}: lr must be a positive number, '
-                              f'got {self.lr!r}')
+            checks.integer(getattr(self, name), name, owner=owner)
+        checks.positive(self.lr, 'lr', owner=owner)
         if self.random_state is not None and not isinstance(self.random_state, (int, np.integer)):
             raise ConfigError(f'{type(self).__name__}: random_state must be an integer or None, '
                               f'got {self.random_state!r}')
-        noise = self.state_noise
-        if not (isinstance(noise, (int, float)) and math.isfinite(noise) and noise >= 0):
-            raise ConfigError(f'{type(self).__name__}: state_noise must be a number >= 0, '
-                              f'got {noise!r}')
+        checks.non_negative(self.state_noise, 'state_noise', owner=owner)
         if self.progress is not None and not callable(self.progress):
             raise ConfigError(f'{type(self).__name__}: progress must be callable or None, '
                               f'got {self.progress!r}')
@@ -319,12 +313,8 @@ class MDNPolicy(_Policy):
 
     def _check_params(self):
         super()._check_params()
-        k = self.n_components
-        if not isinstance(k, (int, np.integer)) or isinstance(k, bool) or k < 1:
-            raise ConfigError(f'MDNPolicy: n_components must be a positive integer, got {k!r}')
-        s = self.min_scale
-        if not (isinstance(s, (int, float)) and math.isfinite(s) and s > 0):
-            raise ConfigError(f'MDNPolicy: min_scale must be a positive number, got {s!r}')
+        checks.integer(self.n_components, 'n_components', owner='MDNPolicy')
+        checks.positive(self.min_scale, 'min_scale', owner='MDNPolicy')
 
     def _n_outputs(self, n_actions):
         # Logits, then the component means, then the raw scales, component-major.

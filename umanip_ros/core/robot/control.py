@@ -16,6 +16,7 @@ import math
 
 import numpy as np
 
+from umanip_ros.core import checks
 from umanip_ros.core.data.schema import (
     DEFAULT_ACTION, DEFAULT_STATE, field_columns, POSE_FIELDS, POSE_FRAME, TWIST_FIELDS)
 from umanip_ros.core.errors import ConfigError, DataError
@@ -24,26 +25,21 @@ from umanip_ros.core.robot import iiwa7
 ZERO_TWIST = np.zeros(6)
 
 
-def check_positive(value, name):
-    """``value`` as a float, or a :class:`ConfigError` naming the parameter ``name``."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) \
-            or not math.isfinite(value) or value <= 0:
-        raise ConfigError(f'parameter {name!r} must be a positive number, got {value!r}')
-    return float(value)
-
-
-def check_non_negative(value, name):
-    """``value`` as a float >= 0, or a :class:`ConfigError` naming the parameter ``name``."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) \
-            or not math.isfinite(value) or value < 0:
-        raise ConfigError(f'parameter {name!r} must be a number >= 0, got {value!r}')
-    return float(value)
-
-
 def clamp_norm(v, limit):
-    """``v`` scaled down to norm ``limit`` if it is longer, keeping its direction."""
-    n = math.sqrt(float(np.dot(v, v)))
-    return v * (limit / n) if n > limit else v
+    """``v`` (n,) scaled down to norm ``limit`` if it is longer, keeping its direction.
+
+    A batch (N, n) is clamped row by row, into a new array.
+    """
+    v = np.asarray(v, dtype=np.float64)
+    if v.ndim == 1:
+        # Plain floats: the control loops clamp one vector a cycle.
+        n = math.sqrt(float(np.dot(v, v)))
+        return v * (limit / n) if n > limit else v
+    out = v.copy()
+    n = np.linalg.norm(v, axis=-1)
+    over = n > limit
+    out[over] *= (limit / n[over])[:, None]
+    return out
 
 
 def clamp_twist(twist6, max_linear, max_angular):
@@ -81,7 +77,7 @@ class Watchdog:
     """
 
     def __init__(self, timeout_s):
-        self.timeout_s = check_positive(timeout_s, 'timeout')
+        self.timeout_s = checks.positive(timeout_s, 'timeout')
         self._timeout_ns = int(round(self.timeout_s * 1e9))
         self.last_ns = None
 
@@ -124,9 +120,9 @@ class PolicyController:
 
     def __init__(self, policy, max_linear, max_angular, pose_timeout_s, pose_frame=POSE_FRAME):
         self.policy = policy
-        self.max_linear = check_positive(max_linear, 'max_linear')
-        self.max_angular = check_positive(max_angular, 'max_angular')
-        self.watchdog = Watchdog(check_positive(pose_timeout_s, 'pose_timeout'))
+        self.max_linear = checks.positive(max_linear, 'max_linear')
+        self.max_angular = checks.positive(max_angular, 'max_angular')
+        self.watchdog = Watchdog(checks.positive(pose_timeout_s, 'pose_timeout'))
         self.pose_frame = pose_frame
         self.state_names, self._state_cols = field_columns(
             _names(policy, 'state_names_', 'n_features_in_', DEFAULT_STATE), POSE_FIELDS,

@@ -24,6 +24,7 @@ import pybullet
 
 from umanip_ros.core.robot import iiwa7
 from umanip_ros.core.robot.control import clamp_twist, TwistController
+from umanip_ros.core import checks
 from umanip_ros.core.errors import ConfigError, DataError
 from umanip_ros.core.task.scenario import load_scenario
 
@@ -135,8 +136,7 @@ class IiwaWorld:
                               f'number of time_step ({time_step} s)')
         for name, value in (('max_linear', max_linear), ('max_angular', max_angular),
                             ('command_timeout', command_timeout)):
-            if not value > 0:
-                raise ConfigError(f'{name}: expected a positive number, got {value!r}')
+            checks.positive(value, name)
         self.obstacles = list(obstacles)
         self.plane_height = float(plane_height)
         self.time_step = float(time_step)

@@ -13,10 +13,10 @@ multiplies the linear part by its ``linear_scale`` and the angular part by its `
 
 import numpy as np
 
+from umanip_ros.core import checks
 from umanip_ros.core.data.schema import field_columns, TWIST_FIELDS
 from umanip_ros.core.errors import DataError
-from umanip_ros.core.robot.control import (
-    check_non_negative, check_positive, clamp_twist, Watchdog, ZERO_TWIST)
+from umanip_ros.core.robot.control import clamp_twist, Watchdog, ZERO_TWIST
 
 
 class CommandShaper:
@@ -40,11 +40,11 @@ class CommandShaper:
 
     def __init__(self, linear_scale=1.0, angular_scale=1.0, dead_band=0.005, max_linear=0.1,
                  max_angular=0.1, axes=TWIST_FIELDS):
-        self.linear_scale = check_positive(linear_scale, 'linear_scale')
-        self.angular_scale = check_positive(angular_scale, 'angular_scale')
-        self.dead_band = check_non_negative(dead_band, 'dead_band')
-        self.max_linear = check_positive(max_linear, 'max_linear')
-        self.max_angular = check_positive(max_angular, 'max_angular')
+        self.linear_scale = checks.positive(linear_scale, 'linear_scale')
+        self.angular_scale = checks.positive(angular_scale, 'angular_scale')
+        self.dead_band = checks.non_negative(dead_band, 'dead_band')
+        self.max_linear = checks.positive(max_linear, 'max_linear')
+        self.max_angular = checks.positive(max_angular, 'max_angular')
         self.axes, columns = field_columns(axes, TWIST_FIELDS, 'axes')
         gain = np.zeros(6)
         gain[:3], gain[3:] = self.linear_scale, self.angular_scale
@@ -71,7 +71,7 @@ class CommandHold:
     """The latest command and its age: zero once the input is older than ``timeout_s``."""
 
     def __init__(self, timeout_s):
-        self.watchdog = Watchdog(check_positive(timeout_s, 'input_timeout'))
+        self.watchdog = Watchdog(checks.positive(timeout_s, 'input_timeout'))
         self._command = ZERO_TWIST.copy()
 
     def update(self, t_ns, command):

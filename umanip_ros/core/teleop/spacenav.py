@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from umanip_ros.core import checks
 from umanip_ros.core.errors import ConfigError
 
 # Which button does what.  A gesture lasts from the first button going down until all are up
@@ -126,17 +127,15 @@ class SpaceMouse:
         for name, value in (('linear_scale', linear_scale), ('angular_scale', angular_scale),
                             ('full_scale', full_scale), ('max_counts', max_counts),
                             ('event_rate_hz', event_rate_hz), ('static_period', static_period)):
-            if not np.isfinite(value) or value <= 0:
-                raise ConfigError(f'{name}: expected a positive number, got {value!r}')
-        if not 0.0 <= event_jitter < 1.0:
-            raise ConfigError(f'event_jitter: expected a number in [0, 1), got {event_jitter!r}')
-        if not np.isfinite(noise_counts) or noise_counts < 0:
-            raise ConfigError(f'noise_counts: expected a number >= 0, got {noise_counts!r}')
+            checks.positive(value, name)
+        if not 0.0 <= checks.number(event_jitter, 'event_jitter') < 1.0:
+            checks.fail('event_jitter', 'a number in [0, 1)', event_jitter)
+        checks.non_negative(noise_counts, 'noise_counts')
         longest = (1.0 + event_jitter) / event_rate_hz
         if longest >= static_period:
-            raise ConfigError(f'static_period: expected more than the longest event interval '
-                              f'(1 + event_jitter) / event_rate_hz = {longest:.4f} s, got '
-                              f'{static_period!r}: the output would drop to zero mid-motion')
+            checks.fail('static_period', f'more than the longest event interval (1 + '
+                        f'event_jitter) / event_rate_hz = {longest:.4f} s, or the output would '
+                        'drop to zero mid-motion', static_period)
         self.linear_scale = float(linear_scale)
         self.angular_scale = float(angular_scale)
         self.full_scale = float(full_scale)

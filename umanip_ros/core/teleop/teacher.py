@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from umanip_ros.core.data.dataset import Dataset
+from umanip_ros.core import checks
 from umanip_ros.core.errors import ConfigError, UmanipError
 
 # Separate random streams, so that the route plan, each demonstration and the evaluator's start
@@ -82,13 +83,9 @@ class ScriptedTeacher:
     def __init__(self, scenario, seed=None, noise=None, n_demonstrations=None):
         cfg = scenario.teacher
         self.scenario = scenario
-        self.seed = cfg.seed if seed is None else int(seed)
-        self.noise = cfg.noise if noise is None else float(noise)
+        self.seed = checks.integer(cfg.seed if seed is None else seed, 'seed', low=0)
+        self.noise = checks.non_negative(cfg.noise if noise is None else noise, 'noise')
         self.n_demonstrations = int(n_demonstrations or scenario.demonstrations)
-        if self.seed < 0:
-            raise ConfigError(f'teacher seed: expected an integer >= 0, got {self.seed}')
-        if self.noise < 0:
-            raise ConfigError(f'teacher noise: expected a number >= 0, got {self.noise}')
         self._speed = cfg.speed
         self._tolerance = cfg.waypoint_tolerance
         self._correlation = cfg.noise_correlation_s
@@ -256,9 +253,7 @@ def generate_demonstrations(scenario, n=None, seed=None, noise=None):
         If a demonstration does not reach the goal within ``evaluation.timeout_s`` or comes
         within ``evaluation.clearance`` of an obstacle: the scenario's routes need more room.
     """
-    n = scenario.demonstrations if n is None else int(n)
-    if n < 1:
-        raise ConfigError(f'generate_demonstrations: n: expected an integer >= 1, got {n}')
+    n = scenario.demonstrations if n is None else checks.integer(n, 'n')
     teacher = ScriptedTeacher(scenario, seed=seed, noise=noise, n_demonstrations=n)
     dt = 1.0 / scenario.teacher.rate_hz
     max_steps = int(math.ceil(scenario.evaluation.timeout_s / dt))

@@ -14,7 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from umanip_ros.core.teleop import spacenav
-from umanip_ros.core.errors import ConfigError, UmanipError
+from umanip_ros.core import checks
+from umanip_ros.core.errors import UmanipError
 
 STATE_IDLE = 'idle'          # no demonstration planned
 STATE_READY = 'ready'        # planned (begin), waiting for go: the arm is being put at the start
@@ -59,11 +60,10 @@ class Operator:
     def __init__(self, teacher, mouse, button_hold_s=0.15, reaction_s=0.3, timeout_s=40.0):
         for name, value in (('button_hold_s', button_hold_s), ('reaction_s', reaction_s),
                             ('timeout_s', timeout_s)):
-            if not np.isfinite(value) or value <= 0:
-                raise ConfigError(f'{name}: expected a positive number, got {value!r}')
+            checks.positive(value, name)
         if reaction_s <= mouse.static_period:
-            raise ConfigError(f'reaction_s: expected more than the space mouse\'s static period '
-                              f'({mouse.static_period} s), got {reaction_s!r}')
+            checks.fail('reaction_s', f"more than the space mouse's static period "
+                                      f'({mouse.static_period} s)', reaction_s)
         self.teacher = teacher
         self.mouse = mouse
         self.button_hold_s = float(button_hold_s)
