@@ -86,8 +86,7 @@ class Receiver:
     def __init__(self, node):
         from geometry_msgs.msg import Twist
 
-        from umanip_ros.core.data.schema import COMMAND_TOPIC
-        from umanip_ros.nodes.teleop_relay import TWIST_TOPIC
+        from umanip_ros.core.data.schema import COMMAND_TOPIC, SPACENAV_TWIST_TOPIC as TWIST_TOPIC
 
         self.direct, self.relayed = {}, {}
         # Raw subscriptions: the sequence number is read straight from the CDR bytes, which
@@ -109,8 +108,7 @@ class Sender:
         from geometry_msgs.msg import PoseStamped, Twist
         from std_srvs.srv import Trigger
 
-        from umanip_ros.core.data.schema import POSE_TOPIC
-        from umanip_ros.nodes.teleop_relay import TWIST_TOPIC
+        from umanip_ros.core.data.schema import POSE_TOPIC, SPACENAV_TWIST_TOPIC as TWIST_TOPIC
 
         self.node = node
         self.twist_pub = node.create_publisher(Twist, TWIST_TOPIC, _qos())

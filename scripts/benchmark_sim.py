@@ -48,6 +48,8 @@ def node_rtf(scenario, seconds, with_ee_pose):
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
 
+    from umanip_ros.core.data.schema import CLOCK_TOPIC, JOINT_STATE_TOPIC
+
     nodes = [('umanip_ros.nodes.iiwa_sim', ['-p', f'scenario:={scenario}',
                                             '-p', 'publish_clock:=true',
                                             '-p', 'real_time_factor:=0.0'])]
@@ -71,8 +73,8 @@ def node_rtf(scenario, seconds, with_ee_pose):
         with lock:
             states.append(time.perf_counter())
 
-    node.create_subscription(Clock, '/clock', on_clock, QoSProfile(depth=10))
-    node.create_subscription(JointState, '/lbr/joint_states', on_state,
+    node.create_subscription(Clock, CLOCK_TOPIC, on_clock, QoSProfile(depth=10))
+    node.create_subscription(JointState, JOINT_STATE_TOPIC, on_state,
                              qos_profile_sensor_data)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)

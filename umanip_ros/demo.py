@@ -30,6 +30,7 @@ import numpy as np
 
 from umanip_ros.core.curation import plots, report
 from umanip_ros.core.data import bag_reader
+from umanip_ros.core.data.schema import CONTACT_TOPIC, POSE_TOPIC, SPACENAV_JOY_TOPIC
 from umanip_ros.core.curation.params import CurationParams
 from umanip_ros.core.errors import ConfigError, UmanipError
 from umanip_ros.core.evaluation.pointmass import evaluation_starts
@@ -237,9 +238,9 @@ def _demo_node_class():
                 String, '/scripted_teacher/status', self._on_status,
                 QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL),
                 callback_group=group)
-            self.create_subscription(PoseStamped, '/lbr/state/pose', self._on_pose,
+            self.create_subscription(PoseStamped, POSE_TOPIC, self._on_pose,
                                      qos_profile_sensor_data, callback_group=group)
-            self.create_subscription(DiagnosticArray, '/lbr/sim/contact', self._on_contact, 10,
+            self.create_subscription(DiagnosticArray, CONTACT_TOPIC, self._on_contact, 10,
                                      callback_group=group)
             self._service_clients = {}
             self._types = {'set_parameters': SetParameters, 'trigger': Trigger,
@@ -351,8 +352,8 @@ def record_and_curate(scenario, out, n_demos, params, opts, log, progress):
             graph.check_alive()
             raise UmanipError('teleop_relay did not come up')
         graph.start('scripted_teacher', scenario=source, demonstrations=int(n_demos))
-        _wait(lambda: w.count_publishers('/spacenav/joy') and
-              w.count_subscribers('/spacenav/joy') and
+        _wait(lambda: w.count_publishers(SPACENAV_JOY_TOPIC) and
+              w.count_subscribers(SPACENAV_JOY_TOPIC) and
               w.client('trigger', '/scripted_teacher/start_demo').service_is_ready(),
               START_TIMEOUT_S, f'{tag} scripted_teacher', graph)
         # The teacher's first button press must reach the relay: give the two a moment to

@@ -24,6 +24,7 @@ from std_srvs.srv import Trigger
 
 from umanip_ros.core import paths
 from umanip_ros.core.robot import iiwa7
+from umanip_ros.core.data.schema import TOOL_DOWN_QUAT
 from umanip_ros.core.errors import ConfigError
 from umanip_ros.core.task.scenario import load_scenario
 from umanip_ros.nodes import convert
@@ -169,7 +170,7 @@ def test_follows_twist_holds_orientation_and_stops(sim_graph):
           f'(95th percentile {np.percentile(error, 95):.2%}) over {tm[-1] - tm[0]:.2f} s')
     assert error.mean() < 0.10
 
-    angle = Rotation.from_quat(q[moving]).inv() * Rotation.from_quat(iiwa7.TOOL_DOWN_QUAT)
+    angle = Rotation.from_quat(q[moving]).inv() * Rotation.from_quat(TOOL_DOWN_QUAT)
     assert np.degrees(angle.magnitude()).max() < 0.5
     plane_z = scenario.height
     assert np.abs(p[moving, 2] - plane_z).max() < 0.002

@@ -24,7 +24,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from umanip_ros.core import paths
-from umanip_ros.core.robot import iiwa7
+from umanip_ros.core.data.schema import TOOL_DOWN_QUAT
 from umanip_ros.core.errors import ConfigError
 from umanip_ros.core.task.scenario import load_scenario
 from umanip_ros.core.teleop.spacenav import ButtonGestures
@@ -78,7 +78,7 @@ class PointMassRobot(Node):
                 self.time_ns += int(PERIOD * 1e9)
                 if self.time_ns - self._held_ns <= STALE_S * 1e9:
                     self.xy = self.xy + self._held * PERIOD
-                pose = np.concatenate([self.xy, [self.scenario.height], iiwa7.TOOL_DOWN_QUAT])
+                pose = np.concatenate([self.xy, [self.scenario.height], TOOL_DOWN_QUAT])
                 stamp = self.time_ns
             try:
                 self._clock_pub.publish(convert.ns_to_clock(stamp))

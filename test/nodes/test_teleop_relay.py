@@ -26,10 +26,12 @@ from std_srvs.srv import Trigger
 from umanip_ros.core import paths
 from umanip_ros.core.data import bag_reader
 from umanip_ros.core.data.schema import COMMAND_TOPIC, POSE_TOPIC
+from umanip_ros.core.data.schema import SPACENAV_JOY_TOPIC as JOY_TOPIC
+from umanip_ros.core.data.schema import SPACENAV_TWIST_TOPIC as TWIST_TOPIC
 from umanip_ros.core.errors import BagFormatError, ConfigError
 from umanip_ros.core.teleop.recording import RECORDING_DIR
 from umanip_ros.nodes import convert
-from umanip_ros.nodes.teleop_relay import JOY_TOPIC, TeleopRelay, TWIST_TOPIC
+from umanip_ros.nodes.teleop_relay import TeleopRelay
 
 RELAY = 'umanip_ros.nodes.teleop_relay'
 SERVICES = ('start_demo', 'stop_demo', 'discard_demo')

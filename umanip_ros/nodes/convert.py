@@ -13,6 +13,8 @@ from geometry_msgs.msg import PoseStamped, Twist
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, Joy
 
+from umanip_ros.core.data.schema import BASE_FRAME, POSE_FRAME
+
 
 def twist_to_array(msg):
     return np.array([msg.linear.x, msg.linear.y, msg.linear.z,
@@ -33,7 +35,7 @@ def pose_to_array(msg):
     return np.array([p.x, p.y, p.z, q.x, q.y, q.z, q.w], dtype=np.float64)
 
 
-def array_to_pose(v, stamp, frame_id='lbr_link_0'):
+def array_to_pose(v, stamp, frame_id=POSE_FRAME):
     """(x, y, z, qx, qy, qz, qw) as a ``PoseStamped``; ``stamp`` is a Time message or ns."""
     v = np.asarray(v, dtype=np.float64)
     msg = PoseStamped()
@@ -98,7 +100,7 @@ def arrays_to_joy(axes, buttons, stamp):
 CONTACT_STATUS_NAME = 'iiwa_sim: contact'
 
 
-def contacts_to_diagnostics(contacts, stamp, frame_id='lbr_link_0'):
+def contacts_to_diagnostics(contacts, stamp, frame_id=BASE_FRAME):
     """The arm's contacts (objects with link, body, position, depth) as a ``DiagnosticArray``.
 
     Its one status has level WARN while there is a contact; values ``in_contact``

@@ -17,14 +17,13 @@ from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 
+from umanip_ros.core.data.schema import JOINT_STATE_TOPIC, POSE_FRAME, POSE_TOPIC
 from umanip_ros.core.robot import iiwa7
 from umanip_ros.core.errors import ConfigError, DataError, UmanipError
 from umanip_ros.nodes import convert
 from umanip_ros.nodes.run import run_node
 
 NODE_NAME = 'ee_pose'
-JOINT_STATE_TOPIC = '/lbr/joint_states'
-POSE_TOPIC = '/lbr/state/pose'
 
 
 class EndEffectorPublisher(Node):
@@ -63,7 +62,7 @@ class EndEffectorPublisher(Node):
                 f'{err}', throttle_duration_sec=self._throttle_s)
             return
         self._pub.publish(convert.array_to_pose(np.concatenate([position, quat]),
-                                                msg.header.stamp, iiwa7.BASE_FRAME))
+                                                msg.header.stamp, POSE_FRAME))
 
     def _positions(self, msg):
         if len(msg.position) != len(msg.name):

@@ -34,6 +34,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from umanip_ros.core.data.schema import (
+    CLOCK_TOPIC, COMMAND_TOPIC, CONTACT_TOPIC, JOINT_STATE_TOPIC)
 from umanip_ros.core.robot import iiwa7
 from umanip_ros.core.errors import ConfigError, UmanipError
 from umanip_ros.core.task.scenario import load_scenario
@@ -42,10 +44,6 @@ from umanip_ros.nodes import convert
 from umanip_ros.nodes.run import run_node
 
 NODE_NAME = 'iiwa_sim'
-COMMAND_TOPIC = '/lbr/command/twist'
-JOINT_STATE_TOPIC = '/lbr/joint_states'
-CONTACT_TOPIC = '/lbr/sim/contact'
-CLOCK_TOPIC = '/clock'
 # Physics step of the simulator (s); the control period must be a whole number of them.
 TIME_STEP = 0.002
 # Behind real time by more than this (s of wall time), the paced loop stops trying to catch up.

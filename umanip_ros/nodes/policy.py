@@ -26,7 +26,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool
 
 from umanip_ros.core.data.schema import COMMAND_TOPIC, POSE_TOPIC
-from umanip_ros.core.robot.control import check_positive, PolicyController, ZERO_TWIST
+from umanip_ros.core import checks
+from umanip_ros.core.robot.control import PolicyController, ZERO_TWIST
 from umanip_ros.core.errors import ConfigError
 from umanip_ros.core.policy import load_policy
 from umanip_ros.nodes import convert
@@ -66,7 +67,7 @@ class PolicyRunner(Node):
         p = {name: self.declare_parameter(name, default, ParameterDescriptor(
             description=DESCRIPTIONS[name], read_only=name != 'enabled')).value
             for name, default in DEFAULTS.items()}
-        period = 1.0 / check_positive(p['rate_hz'], 'rate_hz')
+        period = 1.0 / checks.positive(p['rate_hz'], 'rate_hz')
         if not p['model_path']:
             raise ConfigError("parameter 'model_path' is empty; expected a saved policy folder "
                               '(config.json + weights.safetensors), e.g. the policy/ folder of '

@@ -33,7 +33,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 
-from umanip_ros.core.robot.control import check_non_negative
+from umanip_ros.core import checks
 from umanip_ros.core.errors import ConfigError, UmanipError
 from umanip_ros.core.data.replay import BagPlayback, Pacer, Playback
 from umanip_ros.nodes.run import run_node
@@ -87,7 +87,7 @@ class BagReplayer(Node):
             description=DESCRIPTIONS['topics'], read_only=True)).value or []
         if not p['bag_path']:
             raise ConfigError("parameter 'bag_path' is empty; expected a bag directory to play")
-        self._start_delay = check_non_negative(p['start_delay'], 'start_delay')
+        self._start_delay = checks.non_negative(p['start_delay'], 'start_delay')
         source = BagPlayback(os.path.expanduser(p['bag_path']), topics)
         self._playback = Playback(source, p['rate'], p['loop'])
         self._outputs = {}  # topic -> publisher (rclpy's Node has a _publishers of its own)

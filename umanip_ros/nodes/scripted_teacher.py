@@ -31,6 +31,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from umanip_ros.core.teleop import teleoperator as op
+from umanip_ros.core.data.schema import POSE_TOPIC, SPACENAV_JOY_TOPIC, SPACENAV_TWIST_TOPIC
 from umanip_ros.core.errors import ConfigError
 from umanip_ros.core.task.scenario import load_scenario
 from umanip_ros.core.teleop.spacenav import SpaceMouse
@@ -39,9 +40,6 @@ from umanip_ros.nodes import convert
 from umanip_ros.nodes.run import run_node
 
 NODE_NAME = 'scripted_teacher'
-TWIST_TOPIC = '/spacenav/twist'
-JOY_TOPIC = '/spacenav/joy'
-POSE_TOPIC = '/lbr/state/pose'
 STATUS_PERIOD_S = 1.0
 # Extra states of the node around the operator's: putting the arm at the start.
 STATE_RESETTING = 'resetting'
@@ -124,8 +122,8 @@ class ScriptedTeacherNode(Node):
         self._last_status = None
         self._last_status_ns = None
 
-        self._twist_pub = self.create_publisher(Twist, TWIST_TOPIC, 10)
-        self._joy_pub = self.create_publisher(Joy, JOY_TOPIC, 10)
+        self._twist_pub = self.create_publisher(Twist, SPACENAV_TWIST_TOPIC, 10)
+        self._joy_pub = self.create_publisher(Joy, SPACENAV_JOY_TOPIC, 10)
         self._status_pub = self.create_publisher(
             String, '~/status', QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self.create_subscription(PoseStamped, POSE_TOPIC, self._on_pose, qos_profile_sensor_data)

@@ -42,8 +42,9 @@ from sensor_msgs.msg import Joy
 from std_srvs.srv import Trigger
 
 from umanip_ros.core.data.schema import (
-    COMMAND_TOPIC, DEFAULT_STORAGE, POSE_FRAME, POSE_TOPIC, TWIST_FIELDS)
-from umanip_ros.core.robot.control import check_positive
+    COMMAND_TOPIC, DEFAULT_STORAGE, POSE_FRAME, POSE_TOPIC, SPACENAV_JOY_TOPIC,
+    SPACENAV_TWIST_TOPIC, TWIST_FIELDS)
+from umanip_ros.core import checks
 from umanip_ros.core.errors import DataError, UmanipError
 from umanip_ros.core.teleop.spacenav import ButtonGestures
 from umanip_ros.core.teleop.recording import RecordingSession
@@ -52,8 +53,6 @@ from umanip_ros.nodes import convert
 from umanip_ros.nodes.run import run_node
 
 NODE_NAME = 'teleop_relay'
-TWIST_TOPIC = '/spacenav/twist'
-JOY_TOPIC = '/spacenav/joy'
 WARN_THROTTLE_S = 5.0
 # The writer closes a bag in milliseconds; this only bounds a service call on a dead disk.
 CLOSE_TIMEOUT_S = 30.0
@@ -143,7 +142,7 @@ class TeleopRelay(Node):
         p = {name: self.declare_parameter(
             name, default, ParameterDescriptor(description=DESCRIPTIONS[name], read_only=True)
         ).value for name, default in DEFAULTS.items()}
-        self._period_s = 1.0 / check_positive(p['rate_hz'], 'rate_hz')
+        self._period_s = 1.0 / checks.positive(p['rate_hz'], 'rate_hz')
         self._shaper = CommandShaper(p['linear_scale'], p['angular_scale'], p['dead_band'],
                                      p['max_linear'], p['max_angular'], p['axes'])
         self._hold = CommandHold(p['input_timeout'])
@@ -160,11 +159,11 @@ class TeleopRelay(Node):
         # The input has a thread of its own (see _input_loop); the lock keeps it and the
         # timer apart.
         self._relay_lock = threading.Lock()
-        self._twist_sub = self.create_subscription(Twist, TWIST_TOPIC, self._on_twist,
+        self._twist_sub = self.create_subscription(Twist, SPACENAV_TWIST_TOPIC, self._on_twist,
                                                    INPUT_QOS, callback_group=_NotByTheExecutor())
         self.create_subscription(PoseStamped, POSE_TOPIC, self._on_pose, POSE_QOS,
                                  callback_group=relay)
-        self.create_subscription(Joy, JOY_TOPIC, self._on_joy, 10, callback_group=relay)
+        self.create_subscription(Joy, SPACENAV_JOY_TOPIC, self._on_joy, 10, callback_group=relay)
         self.create_timer(self._period_s, self._on_timer, callback_group=relay)
         for name, request in (('start_demo', self._session.start),
                               ('stop_demo', self._session.stop),
@@ -176,7 +175,8 @@ class TeleopRelay(Node):
                                               daemon=True)
         self._input_thread.start()
         self.get_logger().info(
-            f'relaying {TWIST_TOPIC} to {COMMAND_TOPIC} at {p["rate_hz"]:g} Hz; recording '
+            f'relaying {SPACENAV_TWIST_TOPIC} to {COMMAND_TOPIC} at {p["rate_hz"]:g} Hz; '
+            'recording '
             f'session {self._session.path}')
 
     @property
@@ -230,7 +230,7 @@ class TeleopRelay(Node):
         except DataError as err:
             self.stats['bad_inputs'] += 1
             self._hold.clear()
-            self.get_logger().warning(f'{TWIST_TOPIC}: {err}; sending zero '
+            self.get_logger().warning(f'{SPACENAV_TWIST_TOPIC}: {err}; sending zero '
                                       f'({self.stats["bad_inputs"]} bad inputs so far)',
                                       throttle_duration_sec=WARN_THROTTLE_S)
             self._send(np.zeros(6), t_ns)
@@ -247,7 +247,8 @@ class TeleopRelay(Node):
         t_ns = self._now_ns()
         command, fresh = self._hold.current(t_ns)
         if self._was_fresh and not fresh:
-            self.get_logger().info(f'no {TWIST_TOPIC} for {self._hold.watchdog.timeout_s:g} s: '
+            self.get_logger().info(f'no {SPACENAV_TWIST_TOPIC} for '
+                                   f'{self._hold.watchdog.timeout_s:g} s: '
                                    'sending zero')
         self._was_fresh = fresh
         self._send(command, t_ns)

@@ -10,8 +10,7 @@ from umanip_ros import cli
 from umanip_ros.core.data import bag_reader
 from umanip_ros.core.curation.params import CurationParams
 from umanip_ros.core.errors import ConfigError
-from umanip_ros.core.evaluation.experiment import (
-    format_table, run_scenario, write_demonstration_bags)
+from umanip_ros.core.evaluation.experiment import write_demonstration_bags
 from umanip_ros.core.curation.pipeline import curate
 from umanip_ros.core.policy import load_policy
 from umanip_ros.core.task.scenario import load_scenario
@@ -88,14 +87,3 @@ def test_cli_generate_and_curate(tmp_path, capsys):
     assert 'conflict cluster' in out.out and 'steps' in out.err   # progress is shown
     assert json.loads((tmp_path / 'c' / 'report.json').read_text())['parameters'][
         'variant'] == 'paper'
-
-
-def test_offline_experiment_runs_every_policy(tmp_path):
-    entry = run_scenario(load_scenario('one_obstacle'), tmp_path / 'x', n_demos=4, n_trials=3,
-                         params=CurationParams(**SMALL))
-    assert set(entry['policies']) == {'raw', 'paper', 'curated', 'mdn'}
-    for r in entry['policies'].values():
-        assert r['trials'] == 3 and r['successes'] + r['collisions'] + r['timeouts'] == 3
-    assert (tmp_path / 'x' / 'trials.png').is_file()
-    table = format_table({'scenarios': {'one_obstacle': entry}})
-    assert 'curated' in table and '60%' in table

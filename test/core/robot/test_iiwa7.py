@@ -9,6 +9,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from umanip_ros.core.robot import iiwa7
+from umanip_ros.core.data.schema import TOOL_DOWN_QUAT
 from umanip_ros.core.errors import ConfigError, DataError
 from umanip_ros.core.task.scenario import list_scenarios, load_scenario
 
@@ -189,7 +190,7 @@ def test_plane_inverse_kinematics_reaches_points_tool_down():
     assert np.all(angles < 1e-4)
     assert np.all(np.abs(q) <= iiwa7.POSITION_LIMITS - iiwa7.JOINT_MARGIN + 1e-9)
     quats = iiwa7.forward_kinematics(q)[1]
-    np.testing.assert_allclose(np.abs(quats @ iiwa7.TOOL_DOWN_QUAT), 1.0, atol=1e-8)
+    np.testing.assert_allclose(np.abs(quats @ TOOL_DOWN_QUAT), 1.0, atol=1e-8)
     single = iiwa7.inverse_kinematics_plane(xy[1], 0.30)
     np.testing.assert_allclose(iiwa7.ee_transform(single)[0][:2], xy[1], atol=1e-5)
 

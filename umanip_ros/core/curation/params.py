@@ -8,6 +8,7 @@ import dataclasses
 from dataclasses import dataclass, field
 
 from umanip_ros.core import checks
+from umanip_ros.core.data.schema import DEFAULT_ACTION, DEFAULT_STATE
 from umanip_ros.core.errors import ConfigError
 
 #: ``'consistent'`` (the default) or ``'paper'`` (exactly Algorithm 1); see ``resolver``.
@@ -26,8 +27,8 @@ class CurationParams:
     variant: str = 'consistent'
     max_passes: int = 4
     random_state: int = 0
-    state_names: list = field(default_factory=lambda: ['x', 'y'])
-    action_names: list = field(default_factory=lambda: ['vx', 'vy'])
+    state_names: list = field(default_factory=lambda: list(DEFAULT_STATE))
+    action_names: list = field(default_factory=lambda: list(DEFAULT_ACTION))
     uncertainty_steps: int = 1500
     policy_steps: int = 3000
 

@@ -22,7 +22,7 @@ from rosbags.typesys import TypesysError
 from umanip_ros.core.data.bag_reader import bag_info, METADATA, READ_ERRORS
 from umanip_ros.core.data.schema import (
     COMMAND_TOPIC, COMMAND_TYPE, CURATED_KEY, DEFAULT_STORAGE, POSE_FRAME, POSE_TOPIC, POSE_TYPE,
-    storage_plugin, STORAGE_PLUGINS, typestore)
+    storage_plugin, STORAGES, typestore)
 from umanip_ros.core.errors import BagFormatError, DataError
 
 _LOG = logging.getLogger(__name__)
@@ -257,9 +257,9 @@ def write_demonstration(path, stamps_ns, poses, commands, storage=DEFAULT_STORAG
 
 def _storage_of(path, info):
     storage = str(info.get('storage_identifier', ''))
-    if storage not in STORAGE_PLUGINS:
+    if storage not in STORAGES:
         raise BagFormatError(f'{path}: storage {storage!r} cannot be written; expected one of '
-                             f'{sorted(STORAGE_PLUGINS)}')
+                             f'{sorted(STORAGES)}')
     return storage
 
 

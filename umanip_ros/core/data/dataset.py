@@ -9,6 +9,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from umanip_ros.core.data.schema import DEFAULT_ACTION, DEFAULT_STATE
+
 
 @dataclass
 class Dataset:
@@ -34,8 +36,8 @@ class Dataset:
     actions: np.ndarray
     episodes: np.ndarray
     stamps_ns: np.ndarray
-    state_names: tuple = ('x', 'y')
-    action_names: tuple = ('vx', 'vy')
+    state_names: tuple = DEFAULT_STATE
+    action_names: tuple = DEFAULT_ACTION
     sources: list = field(default_factory=list)
 
     def __len__(self):

@@ -21,30 +21,48 @@ let go) are not samples.  A curated bag (written by ``bag_writer.write_curated``
 ``metadata.yaml`` custom data with ``CURATED_KEY``; its command topic holds exactly the kept
 samples, so no command of it is dropped as idle.  Storage: MCAP by default, sqlite3 read and
 written too.
+
+This module is also the one home of the names the whole package shares with the robot's driver
+and the space mouse's: topics, frames, the default state and action fields, and the tool-down
+orientation of the paper's planar task.  It imports rosbags only when a bag is handled, so a node
+that needs a topic name does not pay for it.
 """
 
 import functools
 
-from rosbags.rosbag2 import StoragePlugin
-from rosbags.typesys import Stores, get_typestore
-
 from umanip_ros.core.errors import ConfigError
 
+# Topics: the FRI driver's (in namespace lbr), the simulator's extra, the space mouse driver's.
 COMMAND_TOPIC = '/lbr/command/twist'
-COMMAND_TYPE = 'geometry_msgs/msg/Twist'
+JOINT_STATE_TOPIC = '/lbr/joint_states'
 POSE_TOPIC = '/lbr/state/pose'
+CONTACT_TOPIC = '/lbr/sim/contact'
+SPACENAV_TWIST_TOPIC = '/spacenav/twist'
+SPACENAV_JOY_TOPIC = '/spacenav/joy'
+CLOCK_TOPIC = '/clock'
+
+COMMAND_TYPE = 'geometry_msgs/msg/Twist'
 POSE_TYPE = 'geometry_msgs/msg/PoseStamped'
-POSE_FRAME = 'lbr_link_0'
+
+# Frames: the arm's base and its end effector (the flange); poses are lbr_link_ee in lbr_link_0.
+BASE_FRAME = 'lbr_link_0'
 EE_FRAME = 'lbr_link_ee'
+POSE_FRAME = BASE_FRAME
 
 POSE_FIELDS = ('x', 'y', 'z', 'qx', 'qy', 'qz', 'qw')
 TWIST_FIELDS = ('vx', 'vy', 'vz', 'wx', 'wy', 'wz')
 DEFAULT_STATE = ('x', 'y')
 DEFAULT_ACTION = ('vx', 'vy')
 
+#: The tool pointing down, as ``lbr_link_ee`` in ``lbr_link_0`` (qx, qy, qz, qw): 180 degrees
+#: about y, so z points down and x along -x.  It is the orientation the arm reaches from its zero
+#: configuration by bending A2, A4 and A6 only, what the simulated arm holds and what ``ee_pose``
+#: measures there; offline bags write it too.
+TOOL_DOWN_QUAT = (0.0, 1.0, 0.0, 0.0)
+
 MAX_GAP_S = 0.5
 
-STORAGE_PLUGINS = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
+STORAGES = ('mcap', 'sqlite3')
 STORAGE_SUFFIXES = {'mcap': '.mcap', 'sqlite3': '.db3'}
 DEFAULT_STORAGE = 'mcap'
 
@@ -54,16 +72,16 @@ CURATED_KEY = 'umanip_ros.curated'
 @functools.cache
 def typestore():
     """The ROS 2 Jazzy typestore, built once (building it takes a noticeable moment)."""
+    from rosbags.typesys import Stores, get_typestore
     return get_typestore(Stores.ROS2_JAZZY)
 
 
 def storage_plugin(storage):
     """The rosbags storage plugin of a storage name (``'mcap'`` or ``'sqlite3'``)."""
-    try:
-        return STORAGE_PLUGINS[storage]
-    except (KeyError, TypeError):
-        raise ConfigError(f'storage: expected one of {sorted(STORAGE_PLUGINS)}, '
-                          f'got {storage!r}') from None
+    from rosbags.rosbag2 import StoragePlugin
+    if not isinstance(storage, str) or storage not in STORAGES:
+        raise ConfigError(f'storage: expected one of {sorted(STORAGES)}, got {storage!r}')
+    return {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}[storage]
 
 
 def field_columns(names, allowed, what):

@@ -18,6 +18,7 @@ import numpy as np
 from umanip_ros.core.curation import plots
 from umanip_ros.core.data import bag_reader, bag_writer
 from umanip_ros.core.curation.params import CurationParams
+from umanip_ros.core.data.schema import TOOL_DOWN_QUAT
 from umanip_ros.core.curation.pipeline import curate
 from umanip_ros.core.evaluation.pointmass import evaluate
 from umanip_ros.core.policy import MDNPolicy, load_policy
@@ -29,9 +30,6 @@ POLICIES = ('raw', 'paper', 'curated', 'mdn')
 #: Section IV of the paper: success over 20 real-robot trials.
 PAPER_RESULTS = {'one_obstacle': {'raw': 0.60, 'curated': 1.00},
                  'two_obstacles': {'raw': 0.00, 'curated': 1.00}}
-
-#: Tool pointing down: 180 degrees about x, as (qx, qy, qz, qw).
-TOOL_DOWN = (1.0, 0.0, 0.0, 0.0)
 
 
 def write_demonstration_bags(demos, scenario, session_dir, storage='mcap'):
@@ -45,7 +43,7 @@ def write_demonstration_bags(demos, scenario, session_dir, storage='mcap'):
         poses = np.zeros((n, 7))
         poses[:, :2] = d.positions
         poses[:, 2] = scenario.height
-        poses[:, 3:] = TOOL_DOWN
+        poses[:, 3:] = TOOL_DOWN_QUAT
         commands = np.zeros((n, 6))
         commands[:, :2] = d.velocities
         paths.append(bag_writer.write_demonstration(session_dir / f'demo_{i:03d}', stamps, poses,

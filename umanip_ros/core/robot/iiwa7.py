@@ -15,13 +15,11 @@ import math
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from umanip_ros.core.data.schema import TOOL_DOWN_QUAT
 from umanip_ros.core.errors import ConfigError, DataError
 from umanip_ros.core.paths import urdf_dir
 
 JOINT_NAMES = ('lbr_A1', 'lbr_A2', 'lbr_A3', 'lbr_A4', 'lbr_A5', 'lbr_A6', 'lbr_A7')
-LINK_NAMES = tuple(f'lbr_link_{i}' for i in range(8)) + ('lbr_link_ee',)
-BASE_FRAME = 'lbr_link_0'
-EE_FRAME = 'lbr_link_ee'
 N_JOINTS = 7
 
 # Symmetric limits of the KUKA data sheet (rad, rad/s, N m): |q_i| <= POSITION_LIMITS[i] and
@@ -61,10 +59,8 @@ _ORIGINS = tuple(tuple(float(v) for v in o) for o in JOINT_ORIGINS)
 EE_OFFSET = np.array([0.0, 0.0, 0.035])
 _EE_OFFSET_Z = float(EE_OFFSET[2])
 
-# The tool pointing down (lbr_link_ee's z axis along -z of the base) with its x axis along -x:
-# the orientation the arm reaches from the zero configuration by bending A2, A4 and A6 only.
-TOOL_DOWN = np.diag([-1.0, 1.0, -1.0])
-TOOL_DOWN_QUAT = np.array([0.0, 1.0, 0.0, 0.0])
+# The tool pointing down (``schema.TOOL_DOWN_QUAT``) as a rotation matrix, diag(-1, 1, -1).
+TOOL_DOWN = Rotation.from_quat(TOOL_DOWN_QUAT).as_matrix()
 
 # An elbow-up, tool-down posture above the middle of the working plane (x ~ 0.55 m, z ~ 0.30 m):
 # the seed of the inverse kinematics and the posture the redundancy resolution pulls towards, far

@@ -25,6 +25,7 @@ import pybullet
 from umanip_ros.core.robot import iiwa7
 from umanip_ros.core.robot.control import clamp_twist, TwistController
 from umanip_ros.core import checks
+from umanip_ros.core.data.schema import BASE_FRAME, EE_FRAME
 from umanip_ros.core.errors import ConfigError, DataError
 from umanip_ros.core.task.scenario import load_scenario
 
@@ -187,19 +188,19 @@ class IiwaWorld:
             raise ConfigError(f'robot model {path} does not exist; expected iiwa7.urdf in the '
                               f'share folder (set UMANIP_SHARE_DIR)')
         self.robot = self._call(pybullet.loadURDF, str(path), useFixedBase=True)
-        joints, links = {}, {-1: iiwa7.BASE_FRAME}
+        joints, links = {}, {-1: BASE_FRAME}
         for j in range(self._call(pybullet.getNumJoints, self.robot)):
             info = self._call(pybullet.getJointInfo, self.robot, j)
             joints[info[1].decode()] = j
             links[j] = info[12].decode()
         index = {name: j for j, name in links.items()}
         missing = [n for n in iiwa7.JOINT_NAMES if n not in joints]
-        if iiwa7.EE_FRAME not in index:
-            missing.append(iiwa7.EE_FRAME)
+        if EE_FRAME not in index:
+            missing.append(EE_FRAME)
         if missing:
             raise ConfigError(f'robot model {path}: missing joints or links {missing}')
         self._joints = [joints[n] for n in iiwa7.JOINT_NAMES]
-        self._ee = index[iiwa7.EE_FRAME]
+        self._ee = index[EE_FRAME]
         self._link_names = links
         self._bodies = {}
         top = self.plane_height - TABLE_GAP
