@@ -12,6 +12,9 @@ from pathlib import Path
 
 from umanip_ros.core.curation.params import CurationParams, VARIANTS
 from umanip_ros.core.errors import UmanipError
+from umanip_ros.core.files import prepare_output, write_json
+
+FORCE_HINT = 'pass --force to replace it'
 
 
 class ProgressPrinter:
@@ -70,9 +73,7 @@ def cmd_generate(args):
     from umanip_ros.core.task.scenario import load_scenario
     from umanip_ros.core.teleop.teacher import generate_demonstrations
     scenario = load_scenario(args.scenario)
-    out = Path(args.out)
-    if out.exists() and any(out.iterdir()):
-        raise UmanipError(f'output folder {out} exists and is not empty')
+    out = prepare_output(args.out)
     demos = generate_demonstrations(scenario, n=args.demos, seed=args.seed)
     paths = write_demonstration_bags(demos, scenario, out, storage=args.storage)
     for d, p in zip(demos, paths):
@@ -94,7 +95,7 @@ def cmd_demo(args):
     from umanip_ros import demo
     from umanip_ros.core.task.scenario import load_scenario
     scenarios = [load_scenario(s) for s in (args.scenario or demo.DEFAULT_SCENARIOS)]
-    out = demo.prepare_out(args.out, args.force)
+    out = prepare_output(args.out, replace=args.force, hint=FORCE_HINT)
     results = demo.run(scenarios, out, n_demos=args.demos, n_trials=args.trials,
                        params=_params(args), processes=args.processes,
                        domain_id=args.domain_id, record_rtf=args.record_rtf,
@@ -109,11 +110,9 @@ def cmd_demo(args):
 
 def cmd_demo_offline(args):
     from umanip_ros.core.evaluation.experiment import format_table, run_scenario
-    from umanip_ros.core.curation.report import write_json
     from umanip_ros.core.task.scenario import load_scenario
-    from umanip_ros.demo import prepare_out
     scenarios = [load_scenario(s) for s in (args.scenario or ['one_obstacle', 'two_obstacles'])]
-    out = prepare_out(args.out, args.force)
+    out = prepare_output(args.out, replace=args.force, hint=FORCE_HINT)
     params = _params(args)
     results = {'mode': 'offline point mass', 'parameters': params.to_dict(), 'scenarios': {}}
     t0 = time.monotonic()

@@ -19,7 +19,6 @@ beside the policy's.
 import json
 import os
 import random
-import shutil
 import subprocess
 import sys
 import threading
@@ -28,11 +27,12 @@ from pathlib import Path
 
 import numpy as np
 
-from umanip_ros.core.curation import plots, report
+from umanip_ros.core.curation import plots
 from umanip_ros.core.data import bag_reader
 from umanip_ros.core.data.schema import CONTACT_TOPIC, POSE_TOPIC, SPACENAV_JOY_TOPIC
 from umanip_ros.core.curation.params import CurationParams
 from umanip_ros.core.errors import ConfigError, UmanipError
+from umanip_ros.core.files import write_json
 from umanip_ros.core.evaluation.pointmass import evaluation_starts
 from umanip_ros.core.policy import MDNPolicy
 from umanip_ros.core.evaluation.trials import Trial, format_table, summarize
@@ -563,9 +563,9 @@ def run(scenarios, out, n_demos=None, n_trials=None, params=None, processes=True
             'duration_s': {'record_and_curate': round(t_record, 1),
                            'total': round(time.monotonic() - t, 1)},
         }
-        report.write_json(out / 'results.json', results)
+        write_json(out / 'results.json', results)
     results['duration_s'] = round(time.monotonic() - t_all, 1)
-    report.write_json(out / 'results.json', results)
+    write_json(out / 'results.json', results)
     return results
 
 
@@ -574,17 +574,5 @@ class _Options:
         self.__dict__.update(kwargs)
 
 
-def prepare_out(out, force):
-    """The output folder, new or emptied (``force``); refuses to overwrite otherwise."""
-    out = Path(out).resolve()
-    if out.exists() and any(out.iterdir()):
-        if not force:
-            raise UmanipError(f'output folder {out} exists and is not empty; '
-                              'pass --force to replace it')
-        shutil.rmtree(out)
-    out.mkdir(parents=True)
-    return out
-
-
-__all__ = ['run', 'prepare_out', 'set_ros_environment', 'format_table', 'POLICIES',
+__all__ = ['run', 'set_ros_environment', 'format_table', 'POLICIES',
            'DEFAULT_SCENARIOS']

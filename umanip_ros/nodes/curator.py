@@ -37,6 +37,7 @@ from std_srvs.srv import Trigger
 
 from umanip_ros.core.curation.params import CurationParams
 from umanip_ros.core.errors import ConfigError, UmanipError
+from umanip_ros.core.files import inside_root
 from umanip_ros.core.curation import report
 from umanip_ros.core.curation.pipeline import curate
 from umanip_ros.nodes.executor import MultiThreadedExecutor
@@ -104,24 +105,16 @@ class Curator(Node):
             values[name] = list(values[name])
         return CurationParams.from_dict(values)
 
-    def _inside_root(self, name, value):
-        path = Path(os.path.expanduser(value))
-        path = (path if path.is_absolute() else self.data_root / path).resolve()
-        if not path.is_relative_to(self.data_root):
-            raise ConfigError(f'parameter {name!r}: {path} is outside data_root '
-                              f'{self.data_root}; refused')
-        return path
-
     def _job_paths(self):
         bag_path = self.get_parameter('bag_path').value
         if not bag_path:
             raise ConfigError("parameter 'bag_path' is empty; set it to a bag or a session "
                               f'folder inside {self.data_root}')
-        bag = self._inside_root('bag_path', bag_path)
+        bag = inside_root(self.data_root, bag_path, 'bag_path')
         if not bag.exists():
             raise ConfigError(f"parameter 'bag_path': {bag} does not exist")
-        base = self._inside_root('output_dir', self.get_parameter('output_dir').value
-                                 or DEFAULT_OUTPUT)
+        base = inside_root(self.data_root, self.get_parameter('output_dir').value
+                           or DEFAULT_OUTPUT, 'output_dir')
         stamp = time.strftime('%Y%m%d_%H%M%S')
         out = base / f'{bag.name}_{stamp}'
         k = 2

@@ -15,25 +15,11 @@ import time
 from pathlib import Path
 
 from umanip_ros.core.curation import plots, report
+from umanip_ros.core.files import prepare_output, write_json
 from umanip_ros.core.data import bag_reader, bag_writer
 from umanip_ros.core.curation.params import CurationParams
-from umanip_ros.core.errors import ConfigError
 from umanip_ros.core.policy import BCPolicy
 from umanip_ros.core.curation.resolver import ConflictResolver
-
-
-def prepare_output(out_dir, inputs):
-    """Create ``out_dir``, refusing a non-empty one or one that overlaps an input."""
-    out = Path(out_dir).resolve()
-    for bag in inputs:
-        bag = Path(bag).resolve()
-        if out == bag or bag in out.parents or out in bag.parents:
-            raise ConfigError(f'output folder {out} overlaps the input {bag}; '
-                              'curation never writes into its input')
-    if out.exists() and any(out.iterdir()):
-        raise ConfigError(f'output folder {out} exists and is not empty')
-    out.mkdir(parents=True, exist_ok=True)
-    return out
 
 
 def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True, scenario=None):
@@ -113,7 +99,7 @@ def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True,
     durations['total_s'] = time.monotonic() - t_all
     summary = report.build_report([str(b) for b in bags], params, dataset, resolver,
                                   outputs, durations)
-    outputs['report'] = str(report.write_json(out / 'report.json', summary))
+    outputs['report'] = str(write_json(out / 'report.json', summary))
     return summary
 
 

@@ -5,9 +5,6 @@
 figures are :mod:`umanip_ros.core.curation.plots`.
 """
 
-import json
-from pathlib import Path
-
 import numpy as np
 
 REPORT_VERSION = 1
@@ -70,11 +67,3 @@ def reply_summary(summary, bag, out):
         'outputs': summary['outputs'],
         'durations': summary['durations'],
     }
-
-
-def write_json(path, data):
-    path = Path(path)
-    tmp = path.with_suffix(path.suffix + '.tmp')
-    tmp.write_text(json.dumps(data, indent=2) + '\n')
-    tmp.replace(path)
-    return path

@@ -1,0 +1,68 @@
+"""Output folders, the data-root sandbox and JSON files: the file-system rules of every job.
+
+:func:`prepare_output` is the one guard of every command that writes a folder of results
+(curation, recorded demonstrations, the demo): the folder must be new or empty, and it never lies
+inside an input or holds one.  :func:`inside_root` is the curator node's sandbox: a path given by a
+remote caller is resolved (symlinks too) and refused when it leaves ``root``.
+"""
+
+import json
+import os
+from pathlib import Path
+import shutil
+
+from umanip_ros.core.errors import ConfigError
+
+
+def prepare_output(out_dir, inputs=(), replace=False, hint=None):
+    """Create the output folder ``out_dir`` and return it resolved.
+
+    Parameters
+    ----------
+    out_dir : path
+    inputs : sequence of paths
+        What the job reads; the output may neither lie inside one nor contain one.
+    replace : bool
+        Empty a non-empty folder instead of refusing it.
+    hint : str, optional
+        Appended to the refusal of a non-empty folder (e.g. which option replaces it).
+
+    Raises
+    ------
+    ConfigError
+        The folder overlaps an input, or exists and is not empty (without ``replace``).
+    """
+    out = Path(out_dir).resolve()
+    for source in inputs:
+        source = Path(source).resolve()
+        if out == source or source in out.parents or out in source.parents:
+            raise ConfigError(f'output folder {out} overlaps the input {source}; '
+                              'a job never writes into its input')
+    if out.exists() and any(out.iterdir()):
+        if not replace:
+            raise ConfigError(f'output folder {out} exists and is not empty'
+                              + (f'; {hint}' if hint else ''))
+        shutil.rmtree(out)
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def inside_root(root, value, name):
+    """``value`` (absolute, or relative to ``root``) resolved; refused outside ``root``.
+
+    ``name`` is the parameter the path came from, for the message.
+    """
+    path = Path(os.path.expanduser(value))
+    path = (path if path.is_absolute() else Path(root) / path).resolve()
+    if not path.is_relative_to(root):
+        raise ConfigError(f'parameter {name!r}: {path} is outside data_root {root}; refused')
+    return path
+
+
+def write_json(path, data):
+    """Write ``data`` as indented JSON, atomically (a reader never sees half a file)."""
+    path = Path(path)
+    tmp = path.with_suffix(path.suffix + '.tmp')
+    tmp.write_text(json.dumps(data, indent=2) + '\n')
+    tmp.replace(path)
+    return path
