@@ -93,6 +93,7 @@ def cmd_demo(args):
     if args.offline:
         return cmd_demo_offline(args)
     from umanip_ros import demo
+    from umanip_ros.core.evaluation.results import format_results
     from umanip_ros.core.task.scenario import load_scenario
     scenarios = [load_scenario(s) for s in (args.scenario or demo.DEFAULT_SCENARIOS)]
     out = prepare_output(args.out, replace=args.force, hint=FORCE_HINT)
@@ -101,7 +102,7 @@ def cmd_demo(args):
                        domain_id=args.domain_id, record_rtf=args.record_rtf,
                        eval_rtf=args.eval_rtf, log=log, progress=ProgressPrinter())
     log('')
-    log(demo.format_table(results))
+    log(format_results(results))
     log('')
     log(f'results: {out / "results.json"} (plots under {out}/<scenario>/), '
         f'{results["duration_s"]:.0f} s')
@@ -109,7 +110,8 @@ def cmd_demo(args):
 
 
 def cmd_demo_offline(args):
-    from umanip_ros.core.evaluation.experiment import format_table, run_scenario
+    from umanip_ros.core.evaluation.experiment import run_scenario
+    from umanip_ros.core.evaluation.results import format_results
     from umanip_ros.core.task.scenario import load_scenario
     scenarios = [load_scenario(s) for s in (args.scenario or ['one_obstacle', 'two_obstacles'])]
     out = prepare_output(args.out, replace=args.force, hint=FORCE_HINT)
@@ -124,7 +126,7 @@ def cmd_demo_offline(args):
     results['duration_s'] = round(time.monotonic() - t0, 1)
     write_json(out / 'results.json', results)
     log('')
-    log(format_table(results))
+    log(format_results(results))
     log('')
     log(f'results: {out / "results.json"} (plots under {out}/<scenario>/), '
         f'{results["duration_s"]:.0f} s')

@@ -27,19 +27,16 @@ from pathlib import Path
 
 import numpy as np
 
-from umanip_ros.core.curation import plots
 from umanip_ros.core.data import bag_reader
 from umanip_ros.core.data.schema import CONTACT_TOPIC, POSE_TOPIC, SPACENAV_JOY_TOPIC
 from umanip_ros.core.curation.params import CurationParams
 from umanip_ros.core.errors import ConfigError, UmanipError
 from umanip_ros.core.files import write_json
 from umanip_ros.core.evaluation.pointmass import evaluation_starts
-from umanip_ros.core.policy import MDNPolicy
-from umanip_ros.core.evaluation.trials import Trial, format_table, summarize
+from umanip_ros.core.evaluation.results import (
+    format_results, plot_trials, results_entry, train_mdn)
+from umanip_ros.core.evaluation.trials import Trial, summarize
 
-#: Section IV of the paper: success over 20 real-robot trials (the offline demo's numbers).
-PAPER_RESULTS = {'one_obstacle': {'raw': 0.60, 'curated': 1.00},
-                 'two_obstacles': {'raw': 0.00, 'curated': 1.00}}
 DEFAULT_SCENARIOS = ('one_obstacle', 'two_obstacles')
 POLICIES = ('raw', 'curated', 'mdn')
 # Fast DDS maps domain d to UDP ports 7400 + 250 d + ...; these stay clear of Linux's ephemeral
@@ -388,12 +385,7 @@ def record_and_curate(scenario, out, n_demos, params, opts, log, progress):
         graph.close()
 
     log(f'{tag} training the mixture-density policy on the raw data')
-    dataset = bag_reader.read_dataset([session], tuple(params.state_names),
-                                      tuple(params.action_names))
-    MDNPolicy(steps=params.policy_steps, random_state=params.random_state,
-              progress=progress).fit(dataset.states, dataset.actions,
-                                     state_names=dataset.state_names,
-                                     action_names=dataset.action_names).save(out / 'policy_mdn')
+    train_mdn(session, params, out, progress)
     models = {'raw': summary['outputs']['policy_raw'], 'curated': summary['outputs']['policy'],
               'mdn': str(out / 'policy_mdn')}
     return summary, models, len(bags)
@@ -544,25 +536,15 @@ def run(scenarios, out, n_demos=None, n_trials=None, params=None, processes=True
                                                     progress)
         t_record = time.monotonic() - t
         evaluations, rtf = evaluate_policies(sc, sc_out, models, n_trials, opts, log)
-        plot = plots.plot_trials(sc_out / 'trials.png', sc, evaluations)
-        results['scenarios'][sc.name] = {
-            'clusters': summary['conflict_clusters'],
-            'removed': summary['removed'],
-            'samples': summary['samples'],
-            'demonstrations': n_bags,
-            'policies': {name: {k: v for k, v in r.to_dict().items()
-                                if k in ('trials', 'successes', 'collisions', 'timeouts',
-                                         'stalls', 'success_rate', 'outcomes', 'durations_s',
-                                         'starts')}
-                         for name, r in evaluations.items()},
-            'paper_results': PAPER_RESULTS.get(sc.name),
-            'real_time_factor': {'evaluation': {k: round(v, 2) for k, v in rtf.items()}},
-            'outputs': {'demos': str(sc_out / 'demos'), 'curated': summary['output_dir'],
-                        'plots': summary['outputs'].get('plots', []),
-                        'trials_plot': str(plot), 'models': models},
-            'duration_s': {'record_and_curate': round(t_record, 1),
-                           'total': round(time.monotonic() - t, 1)},
-        }
+        plot = plot_trials(sc_out / 'trials.png', sc, evaluations)
+        results['scenarios'][sc.name] = results_entry(
+            sc, summary, n_bags, evaluations,
+            real_time_factor={'evaluation': {k: round(v, 2) for k, v in rtf.items()}},
+            outputs={'demos': str(sc_out / 'demos'), 'curated': summary['output_dir'],
+                     'plots': summary['outputs'].get('plots', []),
+                     'trials_plot': str(plot), 'models': models},
+            duration_s={'record_and_curate': round(t_record, 1),
+                        'total': round(time.monotonic() - t, 1)})
         write_json(out / 'results.json', results)
     results['duration_s'] = round(time.monotonic() - t_all, 1)
     write_json(out / 'results.json', results)
@@ -574,5 +556,5 @@ class _Options:
         self.__dict__.update(kwargs)
 
 
-__all__ = ['run', 'set_ros_environment', 'format_table', 'POLICIES',
+__all__ = ['run', 'set_ros_environment', 'format_results', 'POLICIES',
            'DEFAULT_SCENARIOS']

@@ -6,8 +6,8 @@ from scipy.spatial.transform import Rotation
 from umanip_ros.core.curation.params import CurationParams
 from umanip_ros.core.data import bag_reader
 from umanip_ros.core.data.schema import TOOL_DOWN_QUAT
-from umanip_ros.core.evaluation.experiment import (
-    format_table, run_scenario, write_demonstration_bags)
+from umanip_ros.core.evaluation.experiment import run_scenario, write_demonstration_bags
+from umanip_ros.core.evaluation.results import format_results
 from umanip_ros.core.robot import iiwa7
 from umanip_ros.core.robot.world import IiwaWorld
 from umanip_ros.core.task.scenario import load_scenario
@@ -46,5 +46,5 @@ def test_offline_experiment_runs_every_policy(tmp_path):
     for r in entry['policies'].values():
         assert r['trials'] == 3 and r['successes'] + r['collisions'] + r['timeouts'] == 3
     assert (tmp_path / 'x' / 'trials.png').is_file()
-    table = format_table({'scenarios': {'one_obstacle': entry}})
+    table = format_results({'scenarios': {'one_obstacle': entry}})
     assert 'curated' in table and '60%' in table

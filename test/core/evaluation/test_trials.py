@@ -5,7 +5,7 @@ import pytest
 
 from umanip_ros.core.errors import DataError
 from umanip_ros.core.task.scenario import load_scenario
-from umanip_ros.core.evaluation.trials import Trial, format_table, summarize
+from umanip_ros.core.evaluation.trials import Trial, summarize
 
 
 @pytest.fixture(scope='module')
@@ -50,7 +50,7 @@ def test_timeout_and_stall(scenario):
     assert result.stalled.tolist() == [True, False]
 
 
-def test_summarize_and_table(scenario):
+def test_summarize(scenario):
     a = Trial(scenario, scenario.start_center_m, 0.0)
     a.pose(5.0, scenario.goal_center_m)
     b = Trial(scenario, scenario.start_center_m, 0.0)
@@ -61,12 +61,3 @@ def test_summarize_and_table(scenario):
     assert r.starts.shape == (2, 2) and len(r.paths) == 2
     with pytest.raises(DataError, match=r'trials \[0\]'):
         summarize(scenario, [Trial(scenario, scenario.start_center_m, 0.0)])
-    results = {'scenarios': {'one_obstacle': {
-        'clusters': 1, 'removed': 12, 'samples': 100, 'demonstrations': 10,
-        'paper_results': {'raw': 0.6, 'curated': 1.0},
-        'policies': {'raw': r.to_dict(), 'curated': r.to_dict()}}}}
-    table = format_table(results)
-    assert any(line.split()[:3] == ['one_obstacle', 'raw', '1/2'] for line in table.splitlines())
-    assert '60%' in table and '100%' in table
-    assert 'clusters: 1, removed 12 of 100 samples' in table
-    assert 'mdn' not in table

@@ -12,7 +12,8 @@ import numpy as np
 from sklearn.neighbors import KernelDensity
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib.pyplot on the off-screen Agg backend."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
@@ -55,7 +56,7 @@ def _xy(states):
 
 def plot_uncertainty(path, dataset, resolver, scenario=None):
     """Figure 5a: the uncertainty of each sample."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 5))
     draw_scenario(ax, scenario)
     sc = ax.scatter(*_xy(dataset.states), c=resolver.uncertainty_, s=3, cmap='viridis')
@@ -69,7 +70,7 @@ def plot_uncertainty(path, dataset, resolver, scenario=None):
 
 def plot_clusters(path, dataset, resolver, scenario=None):
     """Figure 5b: all samples, the conflict clusters coloured, the removed samples crossed."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 5))
     draw_scenario(ax, scenario)
     ax.scatter(*_xy(dataset.states), s=2, color='tab:red', label='all samples')
@@ -91,7 +92,7 @@ def plot_clusters(path, dataset, resolver, scenario=None):
 
 def plot_cluster_density(path, dataset, resolver, cluster):
     """Figure 6: the KDE over a cluster's actions, with the chosen action a_s and radius r."""
-    plt = _pyplot()
+    plt = pyplot()
     an = resolver.action_normalizer_
     za = an.transform(dataset.actions[cluster.members])
     fig, ax = plt.subplots(figsize=(5.5, 5))
@@ -128,7 +129,7 @@ def plot_cluster_density(path, dataset, resolver, cluster):
 
 def plot_vector_fields(path, dataset, policies, keep, scenario=None, names=('raw', 'curated')):
     """Figure 7: the policies' velocity fields over the demonstrated area, side by side."""
-    plt = _pyplot()
+    plt = pyplot()
     names = [n for n in names if n in policies]
     fig, axes = plt.subplots(1, len(names), figsize=(6 * len(names), 5), squeeze=False)
     s = dataset.states
@@ -163,26 +164,3 @@ def plot_all(out_dir, dataset, resolver, policies, scenario=None):
     paths.append(plot_vector_fields(out / 'vector_field.png', dataset, policies,
                                     resolver.keep_, scenario))
     return paths
-
-
-def plot_trials(path, scenario, evaluations):
-    """The evaluation trials' paths over the scenario, one panel per policy."""
-    plt = _pyplot()
-    names = list(evaluations)
-    fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 4.4), squeeze=False)
-    colors = {'success': 'tab:green', 'collision': 'tab:red', 'timeout': 'tab:blue'}
-    for ax, name in zip(axes[0], names):
-        result = evaluations[name]
-        draw_scenario(ax, scenario)
-        for p, outcome in zip(result.paths, result.outcomes):
-            ax.plot(p[:, 0], p[:, 1], color=colors[outcome], lw=1)
-        ax.set_title(f'{name}: {result.successes}/{result.trials} reached the goal')
-        ax.set_aspect('equal')
-        ax.set_xlabel('x [m]')
-    axes[0][0].set_ylabel('y [m]')
-    handles = [plt.Line2D([], [], color=c, label=o) for o, c in colors.items()]
-    fig.legend(handles=handles, loc='lower center', ncol=3)
-    fig.tight_layout(rect=(0, 0.06, 1, 1))
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path

@@ -15,21 +15,15 @@ from pathlib import Path
 
 import numpy as np
 
-from umanip_ros.core.curation import plots
-from umanip_ros.core.data import bag_reader, bag_writer
 from umanip_ros.core.curation.params import CurationParams
-from umanip_ros.core.data.schema import TOOL_DOWN_QUAT
 from umanip_ros.core.curation.pipeline import curate
+from umanip_ros.core.data import bag_writer
+from umanip_ros.core.data.schema import TOOL_DOWN_QUAT
 from umanip_ros.core.evaluation.pointmass import evaluate
-from umanip_ros.core.policy import MDNPolicy, load_policy
+from umanip_ros.core.evaluation.results import (
+    plot_trials, POLICIES, results_entry, train_mdn)
+from umanip_ros.core.policy import load_policy
 from umanip_ros.core.teleop.teacher import generate_demonstrations
-from umanip_ros.core.evaluation.trials import format_table as _format_table
-
-POLICIES = ('raw', 'paper', 'curated', 'mdn')
-
-#: Section IV of the paper: success over 20 real-robot trials.
-PAPER_RESULTS = {'one_obstacle': {'raw': 0.60, 'curated': 1.00},
-                 'two_obstacles': {'raw': 0.00, 'curated': 1.00}}
 
 
 def write_demonstration_bags(demos, scenario, session_dir, storage='mcap'):
@@ -78,12 +72,7 @@ def run_scenario(scenario, out_dir, n_demos=None, n_trials=None, seed=None, para
                 'paper': load_policy(out / 'curated_paper' / 'policy'),
                 'curated': load_policy(curated_dir / 'policy')}
     log(f'[{scenario.name}] training the mixture-density policy on the raw data')
-    dataset = bag_reader.read_dataset([session], tuple(params.state_names),
-                                      tuple(params.action_names))
-    mdn = MDNPolicy(steps=params.policy_steps, random_state=params.random_state,
-                    progress=progress).fit(dataset.states, dataset.actions)
-    mdn.save(out / 'policy_mdn')
-    policies['mdn'] = mdn
+    policies['mdn'] = train_mdn(session, params, out, progress)
 
     evaluations = {}
     for name in POLICIES:
@@ -92,29 +81,12 @@ def run_scenario(scenario, out_dir, n_demos=None, n_trials=None, seed=None, para
         for k, outcome in enumerate(result.outcomes):
             stall = ' (stalled)' if result.stalled[k] else ''
             log(f'[{scenario.name}] {name:8s} trial {k + 1:2d}/{result.trials}: {outcome}{stall}')
-    plot = plots.plot_trials(out / 'trials.png', scenario, evaluations)
-
-    s = summaries['consistent']['counts']
-    entry = {
-        'clusters': s['conflict_clusters'],
-        'removed': s['removed'],
-        'samples': s['samples'],
-        'demonstrations': len(demos),
-        'routes': [d.route for d in demos],
-        'paper_variant': {'clusters': summaries['paper']['counts']['conflict_clusters'],
-                          'removed': summaries['paper']['counts']['removed']},
-        'policies': {name: {k: v for k, v in evaluations[name].to_dict().items()
-                            if k in ('trials', 'successes', 'collisions', 'timeouts', 'stalls',
-                                     'success_rate', 'outcomes')}
-                     for name in POLICIES},
-        'paper_results': PAPER_RESULTS.get(scenario.name),
-        'outputs': {'demos': str(session), 'trials_plot': str(plot),
-                    **{v: str(out / f'curated_{v}') for v in summaries}},
-        'duration_s': round(time.monotonic() - t_start, 1),
-    }
-    return entry
-
-
-def format_table(results):
-    """The results as a plain-text table, the paper's numbers beside ours."""
-    return _format_table(results, POLICIES)
+    plot = plot_trials(out / 'trials.png', scenario, evaluations)
+    counts = summaries['consistent']['counts']
+    paper = summaries['paper']['counts']
+    return results_entry(
+        scenario, counts, len(demos), evaluations, routes=[d.route for d in demos],
+        paper_variant={'clusters': paper['conflict_clusters'], 'removed': paper['removed']},
+        outputs={'demos': str(session), 'trials_plot': str(plot),
+                 **{v: str(out / f'curated_{v}') for v in summaries}},
+        duration_s=round(time.monotonic() - t_start, 1))

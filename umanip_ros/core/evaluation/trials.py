@@ -115,27 +115,3 @@ def summarize(scenario, trials):
         durations_s=np.array([t.duration_s for t in trials]),
         starts=np.array([t.start_xy for t in trials]).reshape(-1, 2),
         paths=[t.path for t in trials])
-
-
-def format_table(results, policies=('raw', 'curated', 'mdn')):
-    """``results.json`` as a plain-text table, the paper's success rates beside ours."""
-    head = (f'{"scenario":15s} {"policy":8s} {"success":>8s} {"collis.":>8s} {"timeout":>8s} '
-            f'{"(stall)":>8s} {"paper":>6s}')
-    lines = [head, '-' * len(head)]
-    for name, entry in results['scenarios'].items():
-        paper = entry.get('paper_results') or {}
-        for policy in policies:
-            r = entry['policies'].get(policy)
-            if r is None:
-                continue
-            ref = paper.get(policy)
-            ref = f'{ref:6.0%}' if ref is not None else '     -'
-            lines.append(f'{name:15s} {policy:8s} {r["successes"]:>3d}/{r["trials"]:<4d} '
-                         f'{r["collisions"]:>8d} {r["timeouts"]:>8d} {r.get("stalls", 0):>8d} '
-                         f'{ref}')
-        pv = entry.get('paper_variant')   # the offline experiment runs Algorithm 1 as well
-        clusters = f'{entry["clusters"]}' + (f' (paper variant {pv["clusters"]})' if pv else '')
-        removed = f'{entry["removed"]}' + (f' (paper variant {pv["removed"]})' if pv else '')
-        lines.append(f'{"":15s} clusters: {clusters}, removed {removed} of {entry["samples"]} '
-                     f'samples ({entry["demonstrations"]} demonstrations)')
-    return '\n'.join(lines)
