@@ -10,7 +10,8 @@ import sys
 import time
 from pathlib import Path
 
-from umanip_ros.core.curation.params import CurationParams, VARIANTS
+from umanip_ros.core.curation.params import (
+    CurationParams, DEFAULTS, DESCRIPTIONS, VARIANTS)
 from umanip_ros.core.errors import UmanipError
 from umanip_ros.core.files import prepare_output, write_json
 
@@ -133,19 +134,29 @@ def cmd_demo_offline(args):
     return 0
 
 
+def _default(name):
+    """A curation default as the help text shows it."""
+    value = getattr(DEFAULTS, name)
+    if isinstance(value, list):
+        return ','.join(value)
+    return f'{value:g}' if isinstance(value, float) else str(value)
+
+
 def build_parser():
     parser = argparse.ArgumentParser(prog='umanip', description=__doc__.split('\n\n')[0])
     sub = parser.add_subparsers(dest='command', required=True)
 
     def curation_options(p):
-        p.add_argument('--tau', type=float, help='uncertainty threshold (default 0.4)')
-        p.add_argument('--m', type=float, help='DBSCAN radius in multiples of eps (default 6)')
-        p.add_argument('--r', type=float, help='radius of the kept action choice (default 0.1)')
-        p.add_argument('--bandwidth', type=float, help='KDE bandwidth (default 0.15)')
-        p.add_argument('--variant', choices=VARIANTS, help="'consistent' (default) or 'paper'")
-        p.add_argument('--seed', type=int, help='random state (default 0)')
-        p.add_argument('--state', help='state fields, comma separated (default x,y)')
-        p.add_argument('--action', help='action fields, comma separated (default vx,vy)')
+        for name in ('tau', 'm', 'r', 'bandwidth'):
+            p.add_argument(f'--{name}', type=float,
+                           help=f'{DESCRIPTIONS[name]} (default {_default(name)})')
+        p.add_argument('--variant', choices=VARIANTS,
+                       help=f'{DESCRIPTIONS["variant"]} (default {_default("variant")})')
+        p.add_argument('--seed', type=int,
+                       help=f'{DESCRIPTIONS["random_state"]} (default {_default("random_state")})')
+        for option, name in (('--state', 'state_names'), ('--action', 'action_names')):
+            p.add_argument(option, help=f'{DESCRIPTIONS[name]}, comma separated (default '
+                                        f'{_default(name)})')
 
     p = sub.add_parser('curate', help='resolve the conflicts in recorded bags')
     p.add_argument('inputs', nargs='+', metavar='BAG_OR_DIR')

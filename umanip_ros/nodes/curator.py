@@ -35,7 +35,7 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
-from umanip_ros.core.curation.params import CurationParams
+from umanip_ros.core.curation.params import CurationParams, DEFAULTS, DESCRIPTIONS
 from umanip_ros.core.errors import ConfigError, UmanipError
 from umanip_ros.core.files import inside_root
 from umanip_ros.core.curation import report
@@ -52,20 +52,6 @@ PATH_PARAMETERS = {
                   '<data_root>/curated',
     'data_root': 'every path must lie inside this folder; empty: the working directory',
 }
-CURATION_DESCRIPTIONS = {
-    'tau': 'uncertainty threshold',
-    'm': 'DBSCAN radius = m * eps',
-    'r': 'radius of the kept action choice around a_s',
-    'bandwidth': 'Gaussian KDE bandwidth',
-    'min_samples': 'DBSCAN min points; smallest cluster and action choice',
-    'variant': 'consistent, or paper (exactly Algorithm 1)',
-    'max_passes': 'largest number of resolve passes',
-    'random_state': 'seed of the networks',
-    'state_names': 'pose fields of the state (x y z qx qy qz qw)',
-    'action_names': 'twist fields of the action (vx vy vz wx wy wz)',
-    'uncertainty_steps': 'training steps of each uncertainty network',
-    'policy_steps': 'training steps of the retrained policy',
-}
 
 
 class Curator(Node):
@@ -76,9 +62,9 @@ class Curator(Node):
         for name, description in PATH_PARAMETERS.items():
             self.declare_parameter(name, '', ParameterDescriptor(
                 description=description, read_only=name == 'data_root'))
-        for name, default in CurationParams().to_dict().items():
+        for name, default in DEFAULTS.to_dict().items():
             self.declare_parameter(name, default, ParameterDescriptor(
-                description=CURATION_DESCRIPTIONS[name]))
+                description=DESCRIPTIONS[name]))
         root = self.get_parameter('data_root').value or os.getcwd()
         self.data_root = Path(os.path.expanduser(root)).resolve()
         if not self.data_root.is_dir():

@@ -1,7 +1,10 @@
-"""The curation parameters and their defaults: the one home of the defaults.
+"""The curation parameters, their defaults and what they mean: the one home of all three.
 
-``config/curator.yaml`` repeats them as ROS parameters for the curator node; a test checks that the
-two agree.  The paper's values are tau 0.4, m 6, r 0.1 and a KDE bandwidth of 0.15.
+:class:`ConflictResolver`'s defaults, the ``umanip`` command line's help and the curator node's
+declared parameters (with :data:`DESCRIPTIONS`) are read from here; ``config/curator.yaml``
+repeats the defaults as ROS parameters, and a test checks that the two agree.  The paper's values
+are tau 0.4, m 6, r 0.1 and a KDE bandwidth of 0.15.  This module imports nothing heavy (no
+torch, scikit-learn or scipy), so reading the defaults costs nothing.
 """
 
 import dataclasses
@@ -44,6 +47,7 @@ class CurationParams:
         return self
 
     def to_dict(self):
+        """The fields as a dict (lists copied)."""
         return dataclasses.asdict(self)
 
     @classmethod
@@ -54,3 +58,23 @@ class CurationParams:
         if unknown:
             raise ConfigError(f'unknown curation parameter(s) {unknown}; known: {sorted(known)}')
         return cls(**values).validate()
+
+
+#: One line per field: the command line's help and the curator node's parameter descriptions.
+DESCRIPTIONS = {
+    'tau': 'uncertainty threshold',
+    'm': 'DBSCAN radius = m * eps',
+    'r': 'radius of the kept action choice around a_s',
+    'bandwidth': 'Gaussian KDE bandwidth',
+    'min_samples': 'DBSCAN min points; smallest cluster and action choice',
+    'variant': 'consistent, or paper (exactly Algorithm 1)',
+    'max_passes': 'largest number of resolve passes',
+    'random_state': 'seed of the networks',
+    'state_names': 'pose fields of the state (x y z qx qy qz qw)',
+    'action_names': 'twist fields of the action (vx vy vz wx wy wz)',
+    'uncertainty_steps': 'training steps of each uncertainty network',
+    'policy_steps': 'training steps of the retrained policy',
+}
+
+#: The defaults, for signatures and help texts that show them.
+DEFAULTS = CurationParams()

@@ -31,7 +31,7 @@ from sklearn.cluster import DBSCAN
 from sklearn.neighbors import KernelDensity
 
 from umanip_ros.core import checks
-from umanip_ros.core.curation.params import VARIANTS
+from umanip_ros.core.curation.params import DEFAULTS, VARIANTS
 from umanip_ros.core.policy.normalize import Normalizer, check_xy
 from umanip_ros.core.curation.uncertainty import AleatoricUncertainty
 
@@ -308,10 +308,12 @@ class ConflictResolver:
     state_normalizer_, action_normalizer_ : Normalizer
     """
 
-    def __init__(self, tau=0.4, m=6.0, r=0.1, bandwidth=0.15, min_samples=3,
-                 variant='consistent', max_passes=4, rejoin_tol=None, hidden=(64, 64),
-                 mean_steps=1500, variance_steps=1500, batch_size=512, lr=3e-3,
-                 random_state=0, progress=None):
+    def __init__(self, tau=DEFAULTS.tau, m=DEFAULTS.m, r=DEFAULTS.r,
+                 bandwidth=DEFAULTS.bandwidth, min_samples=DEFAULTS.min_samples,
+                 variant=DEFAULTS.variant, max_passes=DEFAULTS.max_passes, rejoin_tol=None,
+                 hidden=(64, 64), mean_steps=DEFAULTS.uncertainty_steps,
+                 variance_steps=DEFAULTS.uncertainty_steps, batch_size=512, lr=3e-3,
+                 random_state=DEFAULTS.random_state, progress=None):
         self.tau = tau
         self.m = m
         self.r = r
