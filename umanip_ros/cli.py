@@ -94,9 +94,9 @@ def cmd_demo(args):
     if args.offline:
         return cmd_demo_offline(args)
     from umanip_ros import demo
-    from umanip_ros.core.evaluation.results import format_results
+    from umanip_ros.core.evaluation.results import format_results, PAPER_SCENARIOS
     from umanip_ros.core.task.scenario import load_scenario
-    scenarios = [load_scenario(s) for s in (args.scenario or demo.DEFAULT_SCENARIOS)]
+    scenarios = [load_scenario(s) for s in (args.scenario or PAPER_SCENARIOS)]
     out = prepare_output(args.out, replace=args.force, hint=FORCE_HINT)
     results = demo.run(scenarios, out, n_demos=args.demos, n_trials=args.trials,
                        params=_params(args), processes=args.processes,
@@ -112,9 +112,9 @@ def cmd_demo(args):
 
 def cmd_demo_offline(args):
     from umanip_ros.core.evaluation.experiment import run_scenario
-    from umanip_ros.core.evaluation.results import format_results
+    from umanip_ros.core.evaluation.results import format_results, PAPER_SCENARIOS
     from umanip_ros.core.task.scenario import load_scenario
-    scenarios = [load_scenario(s) for s in (args.scenario or ['one_obstacle', 'two_obstacles'])]
+    scenarios = [load_scenario(s) for s in (args.scenario or PAPER_SCENARIOS)]
     out = prepare_output(args.out, replace=args.force, hint=FORCE_HINT)
     params = _params(args)
     results = {'mode': 'offline point mass', 'parameters': params.to_dict(), 'scenarios': {}}

@@ -15,6 +15,7 @@ import sys
 import pytest
 
 from umanip_ros import demo
+from umanip_ros.demo import graph
 from umanip_ros.core.errors import ConfigError
 from umanip_ros.core.task.scenario import load_scenario
 
@@ -26,10 +27,10 @@ POLICIES = ('raw', 'curated', 'mdn')
 
 def test_parameters_survive_the_command_line():
     # YAML would read a bare y as true, and 1.0 as a double where a string is meant.
-    assert demo._ros_value(['x', 'y']) == '["x", "y"]'
-    assert demo._ros_value('1.0') == '"1.0"' and demo._ros_value('') == '""'
-    assert demo._ros_value(True) == 'true' and demo._ros_value(0.4) == '0.4'
-    assert demo._ros_value(3) == '3'
+    assert graph._ros_value(['x', 'y']) == '["x", "y"]'
+    assert graph._ros_value('1.0') == '"1.0"' and graph._ros_value('') == '""'
+    assert graph._ros_value(True) == 'true' and graph._ros_value(0.4) == '0.4'
+    assert graph._ros_value(3) == '3'
 
 
 def test_the_demo_sets_its_own_domain(monkeypatch):

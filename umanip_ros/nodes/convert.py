@@ -117,8 +117,7 @@ def contacts_to_diagnostics(contacts, stamp, frame_id=BASE_FRAME):
     links = sorted({c['link'] for c in items})
     status = DiagnosticStatus(name=CONTACT_STATUS_NAME, hardware_id='iiwa_sim')
     status.level = DiagnosticStatus.WARN if items else DiagnosticStatus.OK
-    status.message = ('; '.join(f"{c['link']} touches {c['body']}" for c in items)
-                      if items else 'no contact')
+    status.message = describe_contacts(items) if items else 'no contact'
     status.values = [KeyValue(key='in_contact', value='true' if items else 'false'),
                      KeyValue(key='bodies', value=','.join(bodies)),
                      KeyValue(key='links', value=','.join(links)),
@@ -137,3 +136,8 @@ def diagnostics_to_contacts(msg):
             values = {kv.key: kv.value for kv in status.values}
             return json.loads(values.get('contacts', '[]'))
     raise KeyError(f'no {CONTACT_STATUS_NAME!r} status in DiagnosticArray')
+
+
+def describe_contacts(contacts):
+    """One line saying what touches what, for contacts as :func:`diagnostics_to_contacts` gives."""
+    return '; '.join(f"{c['link']} touches {c['body']}" for c in contacts)

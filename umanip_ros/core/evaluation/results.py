@@ -20,6 +20,8 @@ POLICIES = ('raw', 'paper', 'curated', 'mdn')
 #: Section IV of the paper: success over 20 real-robot trials.
 PAPER_RESULTS = {'one_obstacle': {'raw': 0.60, 'curated': 1.00},
                  'two_obstacles': {'raw': 0.00, 'curated': 1.00}}
+#: The paper's two experiments: what both demos run by default.
+PAPER_SCENARIOS = tuple(PAPER_RESULTS)
 
 #: What ``results.json`` keeps of each policy's evaluation.
 RESULT_KEYS = ('trials', 'successes', 'collisions', 'timeouts', 'stalls', 'success_rate',

@@ -1,0 +1,213 @@
+"""The demo's two phases for one scenario: record and curate, then evaluate every policy.
+
+:func:`record_and_curate` lets the scripted teacher demonstrate through the relay's buttons until
+the session holds the demonstrations, calls ``/curator/resolve_conflicts`` on it and trains the
+mixture-density baseline; :func:`evaluate_policies` drives the simulated arm with the ``policy``
+node from the evaluator's start points, one model after the other, each trial decided by
+:class:`umanip_ros.core.evaluation.trials.Trial`.
+"""
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from umanip_ros.core.data import bag_reader
+from umanip_ros.core.data.schema import SPACENAV_JOY_TOPIC
+from umanip_ros.core.errors import UmanipError
+from umanip_ros.core.evaluation.pointmass import evaluation_starts
+from umanip_ros.core.evaluation.results import train_mdn
+from umanip_ros.core.evaluation.trials import summarize, Trial
+from umanip_ros.demo.graph import CALL_TIMEOUT_S, Graph, START_TIMEOUT_S
+
+SETTLE_TOLERANCE_M = 0.005
+
+
+def _wait(predicate, timeout_s, what, graph, poll_s=0.05):
+    deadline = time.monotonic() + timeout_s
+    while True:
+        value = predicate()
+        if value:
+            return value
+        graph.check_alive()
+        if time.monotonic() > deadline:
+            raise UmanipError(f'{what}: nothing after {timeout_s:g} s of wall time')
+        time.sleep(poll_s)
+
+
+def record_and_curate(scenario, out, n_demos, params, opts, log, progress):
+    """Phase 1: record the demonstrations through the relay, curate them, train the MDN."""
+    tag = f'[{scenario.name}]'
+    source = str(Path(scenario.source).resolve())
+    graph = Graph(opts.processes, out / 'logs' / 'record')
+    try:
+        w = graph.watch
+        graph.start('curator', data_root=str(out), bag_path='demos', output_dir='curated',
+                    **_curator_params(params))
+        graph.start('iiwa_sim', scenario=source, publish_clock=True,
+                    real_time_factor=float(opts.record_rtf))
+        graph.start('ee_pose')
+        graph.start('teleop_relay', output_dir=str(out), session='demos')
+        # The teacher's first button press must find the relay listening.
+        if not w.client('trigger', '/teleop_relay/start_demo').wait_for_service(
+                timeout_sec=START_TIMEOUT_S):
+            graph.check_alive()
+            raise UmanipError('teleop_relay did not come up')
+        graph.start('scripted_teacher', scenario=source, demonstrations=int(n_demos))
+        _wait(lambda: w.count_publishers(SPACENAV_JOY_TOPIC) and
+              w.count_subscribers(SPACENAV_JOY_TOPIC) and
+              w.client('trigger', '/scripted_teacher/start_demo').service_is_ready(),
+              START_TIMEOUT_S, f'{tag} scripted_teacher', graph)
+        # The teacher's first button press must reach the relay: give the two a moment to
+        # match their endpoints after this node has seen both.
+        time.sleep(1.0)
+        session = out / 'demos'
+        _record(w, graph, session, int(n_demos), tag, log)
+        # Free the CPU for the training: the simulator would go on stepping and publishing.
+        if opts.processes:
+            graph.stop('scripted_teacher', 'teleop_relay', 'ee_pose', 'iiwa_sim')
+        else:
+            # Nodes in this process go only with their graph (see Graph.stop): a new graph
+            # with a new curator.
+            graph.close()
+            graph = Graph(False, out / 'logs' / 'curate')
+            w = graph.watch
+            graph.start('curator', data_root=str(out), bag_path='demos', output_dir='curated',
+                        **_curator_params(params))
+        bags = bag_reader.find_bags([session])
+        log(f'{tag} recorded {len(bags)} demonstration bag(s) in {session}')
+
+        log(f'{tag} calling /curator/resolve_conflicts on {session}')
+        t = time.monotonic()
+        result = w.trigger('/curator/resolve_conflicts', timeout_s=1800.0)
+        if not result.success:
+            raise UmanipError(f'{tag} /curator/resolve_conflicts failed: {result.message}')
+        summary = json.loads(result.message)
+        log(f'{tag} {summary["conflict_clusters"]} conflict cluster(s), removed '
+            f'{summary["removed"]} of {summary["samples"]} samples '
+            f'({time.monotonic() - t:.0f} s)')
+    finally:
+        graph.close()
+
+    log(f'{tag} training the mixture-density policy on the raw data')
+    train_mdn(session, params, out, progress)
+    models = {'raw': summary['outputs']['policy_raw'], 'curated': summary['outputs']['policy'],
+              'mdn': str(out / 'policy_mdn')}
+    return summary, models, len(bags)
+
+
+def evaluate_policies(scenario, out, models, n_trials, opts, log):
+    """Phase 2: drive the arm with the policy node, one model after the other, from each start."""
+    tag = f'[{scenario.name}]'
+    source = str(Path(scenario.source).resolve())
+    starts = evaluation_starts(scenario, n_trials)
+    evaluations, rtf = {}, {}
+    for name, model in models.items():
+        # A fresh graph per policy: nodes in this process cannot be swapped under a spinning
+        # executor, and the sim's clock starts again at 0 for everybody.
+        graph = Graph(opts.processes, out / 'logs' / f'evaluate_{name}')
+        try:
+            w = graph.watch
+            graph.start('iiwa_sim', scenario=source, publish_clock=True,
+                        real_time_factor=float(opts.eval_rtf))
+            graph.start('ee_pose')
+            graph.start('policy', model_path=model, enabled=False)
+            _wait(lambda: w.client('set_bool', '/policy/enable').service_is_ready(),
+                  START_TIMEOUT_S, f'{tag} /policy/enable', graph)
+            trials = []
+            wall0, sim0 = time.monotonic(), w.now_s()
+            for k, start in enumerate(starts):
+                trial = _run_trial(w, graph, scenario, start, tag)
+                trials.append(trial)
+                extra = f' ({trial.contact})' if trial.contact else ''
+                log(f'{tag} {name:8s} trial {k + 1:2d}/{len(starts)}: {trial.outcome:9s} '
+                    f'after {trial.duration_s:5.1f} s{extra}')
+            rtf[name] = (w.now_s() - sim0) / max(time.monotonic() - wall0, 1e-9)
+        finally:
+            graph.close()
+        evaluations[name] = r = summarize(scenario, trials)
+        log(f'{tag} {name}: {r.successes}/{r.trials} successes, {r.collisions} collisions, '
+            f'{r.timeouts} timeouts (sim time / wall time {rtf[name]:.1f})')
+    return evaluations, rtf
+
+
+def _run_trial(w, graph, scenario, start, tag):
+    w.enable('policy', False)
+    w.set_parameters('iiwa_sim', start_xy=[float(start[0]), float(start[1])])
+    result = w.trigger('/iiwa_sim/reset')
+    if not result.success:
+        raise UmanipError(f'{tag} /iiwa_sim/reset: {result.message}')
+    reset_s = w.now_s()
+
+    def settled():
+        with w.lock:
+            return w.xy is not None and w.pose_s > reset_s and \
+                np.linalg.norm(w.xy - start) <= SETTLE_TOLERANCE_M
+
+    _wait(settled, CALL_TIMEOUT_S, f'{tag} the arm at the start {np.round(start, 4)}', graph,
+          poll_s=0.005)
+    with w.lock:
+        trial = Trial(scenario, start, w.pose_s)
+        w.trial = trial
+        w.trial_done.clear()
+    w.enable('policy', True)
+    # Bounded in wall time only against a stopped clock; the trial's own timeout is sim time.
+    deadline = time.monotonic() + 600.0
+    while not w.trial_done.wait(0.1):
+        graph.check_alive()
+        with w.lock:
+            if trial.tick(w.pose_s) is not None:
+                break
+        if time.monotonic() > deadline:
+            raise UmanipError(f'{tag} a trial has not ended after 600 s of wall time; is '
+                              '/clock running?')
+    w.enable('policy', False)
+    with w.lock:
+        w.trial = None
+    return trial
+
+
+def _bags(session):
+    return sorted(p.name for p in session.glob('demo_*') if (p / 'metadata.yaml').is_file())
+
+
+def _record(w, graph, session, n_demos, tag, log):
+    """Have the teacher demonstrate until the relay has recorded ``n_demos`` bags."""
+    t0, attempts = time.monotonic(), 0
+    while len(_bags(session)) < n_demos:
+        attempts += 1
+        if attempts > 2 * n_demos:
+            raise UmanipError(f'{tag} only {len(_bags(session))} of {n_demos} demonstrations '
+                              f'recorded after {attempts - 1} attempts; see the logs')
+        before = _bags(session)
+        with w.lock:
+            finished = w.status.get('completed', 0) + w.status.get('failed', 0)
+        result = w.trigger('/scripted_teacher/start_demo')
+        if not result.success:
+            raise UmanipError(f'{tag} /scripted_teacher/start_demo: {result.message}')
+
+        def finished_now():
+            with w.lock:
+                st = dict(w.status)
+            done = st.get('completed', 0) + st.get('failed', 0) > finished
+            return st if done and st.get('state') in ('done', 'failed') else None
+
+        status = _wait(finished_now, 120.0, f'{tag} demonstration {len(before) + 1}', graph)
+        # The relay writes the bag when the stop press arrives, a moment after the teacher.
+        try:
+            _wait(lambda: len(_bags(session)) > len(before), 10.0, 'bag', graph)
+        except UmanipError:
+            pass
+        new = sorted(set(_bags(session)) - set(before))
+        if status['state'] != 'done' or not new:
+            log(f'{tag} demonstration {status["index"]} ({status["route"]}, {status["state"]}) '
+                'was not recorded; the teacher demonstrates again')
+            continue
+        log(f'{tag} demonstration {len(before) + 1}/{n_demos}: route {status["route"]}, '
+            f'{new[0]} (sim time {w.now_s():.1f} s, wall {time.monotonic() - t0:.0f} s)')
+
+
+def _curator_params(params):
+    return {k: (list(v) if isinstance(v, (list, tuple)) else v)
+            for k, v in params.to_dict().items()}
