@@ -1,9 +1,10 @@
-"""Message <-> numpy conversion: the one place that knows the message layouts.
+"""Message <-> numpy conversion: the one place that knows the message layouts and types.
 
 Vectors follow the bag schema's field order (``umanip_ros.core.data.schema``): a twist is
 ``(vx, vy, vz, wx, wy, wz)``, a pose ``(x, y, z, qx, qy, qz, qw)``.
 """
 
+import importlib
 import json
 
 import numpy as np
@@ -14,6 +15,16 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, Joy
 
 from umanip_ros.core.data.schema import BASE_FRAME, POSE_FRAME
+from umanip_ros.core.errors import ConfigError
+
+
+def message_class(msgtype):
+    """The rclpy message class of a type name such as ``geometry_msgs/msg/Twist``."""
+    package, _, name = msgtype.rpartition('/')
+    try:
+        return getattr(importlib.import_module(package.replace('/', '.')), name)
+    except (ImportError, AttributeError, ValueError) as err:
+        raise ConfigError(f'message type {msgtype} is not installed ({err})') from err
 
 
 def twist_to_array(msg):

@@ -1,15 +1,20 @@
-"""The life cycle every node's ``main()`` shares, in the Jazzy style of ros2/demos.
+"""What every node shares: its ``main()`` life cycle and how it declares its parameters.
 
-``rclpy.init``, build the node (a bad configuration logs one fatal line naming the parameter and
-exits with status 1), spin until Ctrl-C or an external shutdown, then destroy the node and shut
-down cleanly.
+:func:`run_node` is the Jazzy life cycle of ros2/demos: ``rclpy.init``, build the node (a bad
+configuration logs one fatal line naming the parameter and exits with status 1), spin until
+Ctrl-C or an external shutdown, then destroy the node and shut down cleanly.
+:func:`declare_parameters` declares a node's parameters from one table of defaults and
+descriptions, all together at the top of its ``__init__``; :func:`refuse_bad_updates` checks the
+writable ones when they are set.
 """
 
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 import rclpy
 from rclpy.exceptions import ParameterException
+from rclpy.parameter import Parameter
 from rclpy.executors import ExternalShutdownException
 
-from umanip_ros.core.errors import UmanipError
+from umanip_ros.core.errors import ConfigError, UmanipError
 
 
 def run_node(node_class, node_name, args=None, spin=None):
@@ -33,3 +38,35 @@ def run_node(node_class, node_name, args=None, spin=None):
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def declare_parameters(node, table, writable=()):
+    """Declare ``table`` ({name: (default, description)}) on ``node``; returns {name: value}.
+
+    Every parameter is read-only but those named in ``writable``.  A default that is a
+    :class:`rclpy.Parameter.Type` declares the parameter unset, of that type (value None).
+    """
+    return {name: node.declare_parameter(name, default, ParameterDescriptor(
+        description=description, read_only=name not in writable)).value
+        for name, (default, description) in table.items()}
+
+
+def defaults(table):
+    """The defaults of a parameter table: what ``config/<node>.yaml`` lists (not the unset)."""
+    return {name: default for name, (default, _) in table.items()
+            if not isinstance(default, Parameter.Type)}
+
+
+def refuse_bad_updates(node, checks):
+    """Refuse a change of a parameter whose check (``checks[name](value)``) raises ConfigError.
+
+    The refusal's reason is the error's message, prefixed with the parameter's name.
+    """
+    def on_set(params):
+        for param in params:
+            try:
+                checks.get(param.name, lambda value: None)(param.value)
+            except ConfigError as err:
+                return SetParametersResult(successful=False, reason=f'{param.name}: {err}')
+        return SetParametersResult(successful=True)
+    node.add_on_set_parameters_callback(on_set)

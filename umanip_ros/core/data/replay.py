@@ -7,11 +7,9 @@ type can be sent on unchanged.  :class:`Playback` turns the log times into send 
 to the start of the playback: message ``i`` is due ``(t_i - t_0) / rate`` seconds after the
 first.  With ``loop``, pass ``k`` is shifted by ``k`` times the loop period, which is the bag's
 span plus one mean message interval (divided by ``rate``), so a steady stream stays steady across
-the seam; a bag of a single message repeats once a second (divided by ``rate``).  :class:`Pacer`
-turns due times into waits and, when the player falls behind (a busy machine), shifts the rest of
-the schedule instead of sending the missed messages in a burst: a burst of velocity commands
-would skip the motion they make, while a shift keeps every interval.  Nothing here sleeps or
-knows about ROS: the node waits and publishes.
+the seam; a bag of a single message repeats once a second (divided by ``rate``).
+:class:`umanip_ros.core.pacing.Pacer` turns the due times into waits.  Nothing here knows about
+ROS: the node publishes.
 """
 
 from dataclasses import dataclass
@@ -170,38 +168,3 @@ class Playback:
             loop_pass += 1
             if not self.loop:
                 return
-
-
-class Pacer:
-    """How long to wait for each due time, keeping the intervals when the player falls behind.
-
-    Parameters
-    ----------
-    start : float
-        Clock time (s) at which the playback's time 0 falls.
-    max_late_s : float
-        A message more than this late goes out at once and shifts every later one by its
-        lateness.
-
-    Attributes
-    ----------
-    shift_s : float
-        How far the schedule has been shifted so far.
-    stalls : int
-        How many times it was shifted.
-    """
-
-    def __init__(self, start, max_late_s=0.02):
-        self.start = float(start)
-        self.max_late_s = float(max_late_s)
-        self.shift_s = 0.0
-        self.stalls = 0
-
-    def delay(self, due_s, now):
-        """Seconds to wait at clock time ``now`` before sending a message due at ``due_s``."""
-        late = now - (self.start + self.shift_s + due_s)
-        if late > self.max_late_s:
-            self.shift_s += late
-            self.stalls += 1
-            return 0.0
-        return max(0.0, -late)

@@ -18,6 +18,7 @@ client).
 """
 
 from dataclasses import dataclass
+import threading
 
 import numpy as np
 import pybullet
@@ -48,6 +49,9 @@ MOTOR_POSITION_GAINS = [1.0] * iiwa7.N_JOINTS
 MOTOR_VELOCITY_GAINS = [1.0] * iiwa7.N_JOINTS
 # pybullet reports contact points a little before touching; closer than this counts as touching.
 CONTACT_DISTANCE = 1e-3
+# The physics step (s): 2 ms keeps the contacts stable and runs about 30 times faster than real
+# time.  A control period is a whole number of them.
+TIME_STEP = 0.002
 
 
 @dataclass(frozen=True)
@@ -78,6 +82,33 @@ class Contact:
     body: str
     position: tuple
     depth: float
+
+
+def control_period(rate_hz, time_step=TIME_STEP):
+    """The control period (s) of ``rate_hz``: a whole number of physics steps, or ConfigError."""
+    rate_hz = checks.positive(rate_hz, 'rate_hz')
+    if abs(round(1.0 / rate_hz / time_step) * time_step * rate_hz - 1.0) > 1e-9:
+        checks.fail('rate_hz', f'a rate whose period is a whole number of {time_step * 1e3:g} ms '
+                               'physics steps (e.g. 100, 50, 250)', rate_hz)
+    return 1.0 / rate_hz
+
+
+class ContactReports:
+    """When to report the arm's contacts: whenever the touching (link, body) pairs change, and
+    every ``period`` s of sim time besides, so that a late subscriber learns the state."""
+
+    def __init__(self, period):
+        self.period = checks.positive(period, 'contact_period')
+        self._pairs = None
+        self._last = -np.inf
+
+    def due(self, contacts, t):
+        """Whether the contacts seen at sim time ``t`` (s) are to be reported now."""
+        pairs = sorted((c.link, c.body) for c in contacts)
+        if pairs != self._pairs or t - self._last >= self.period - 1e-9:
+            self._pairs, self._last = pairs, t
+            return True
+        return False
 
 
 def obstacles_from_scenario(scenario):
@@ -112,8 +143,7 @@ class IiwaWorld:
     start_xy : (2,) array_like
         Where the flange starts, in the plane (m); see :meth:`reset`.
     time_step : float
-        Physics step (s).  2 ms keeps the contacts stable and runs about 30 times faster than
-        real time.
+        Physics step (s), :data:`TIME_STEP` by default.
     control_period : float
         Control cycle (s); a whole number of physics steps.  One :meth:`step` is one cycle.
     max_linear, max_angular : float
@@ -128,7 +158,7 @@ class IiwaWorld:
         The table's extent (m); its top lies ``TABLE_GAP`` below the plane.
     """
 
-    def __init__(self, obstacles=(), plane_height=0.30, start_xy=DEFAULT_XY, time_step=0.002,
+    def __init__(self, obstacles=(), plane_height=0.30, start_xy=DEFAULT_XY, time_step=TIME_STEP,
                  control_period=0.01, max_linear=0.1, max_angular=0.1, command_timeout=0.2,
                  hold_plane=True, gravity=True, table_x=TABLE_X, table_y=TABLE_Y):
         substeps = control_period / time_step
@@ -347,3 +377,61 @@ class IiwaWorld:
     def in_contact(self, bodies=None):
         """Whether the arm touched anything (or one of ``bodies``, e.g. ``{'table'}``)."""
         return any(bodies is None or c.body in bodies for c in self._contacts)
+
+
+class SharedWorld:
+    """An :class:`IiwaWorld` of a scenario, stepped by one thread, commanded and reset by others.
+
+    Every call holds :attr:`lock`; :meth:`step` also says whether its contacts are due for a
+    report (:class:`ContactReports`).
+
+    Parameters
+    ----------
+    world : IiwaWorld
+    scenario : Scenario
+        Where the start points lie (see :meth:`reset`).
+    contact_period : float
+        s of sim time between repeated contact reports.
+    seed : int
+        Seed of the start points drawn from the start region.
+    """
+
+    def __init__(self, world, scenario, contact_period=1.0, seed=0):
+        self.world = world
+        self.scenario = scenario
+        self.lock = threading.Lock()
+        self._reports = ContactReports(contact_period)
+        self._rng = np.random.default_rng(seed)
+
+    def command(self, twist):
+        """Command a twist now (see :meth:`IiwaWorld.set_twist`)."""
+        with self.lock:
+            self.world.set_twist(twist)
+
+    def reset(self, xy=None, random=False):
+        """Put the flange at rest at a start point: one drawn from the start region (``random``),
+        else ``xy``, else the region's centre (:meth:`Scenario.start_point`).
+
+        Returns the start point (2,) and where the flange is (3,); raises :class:`ConfigError`
+        for a malformed or unreachable point.
+        """
+        xy = self.scenario.start_point(xy, self._rng if random else None)
+        with self.lock:
+            self.world.reset(xy)
+            return xy, self.world.ee_pose()[0]
+
+    def step(self):
+        """One control period; returns ``(time, q, dq, contacts)``, contacts None unless due."""
+        with self.lock:
+            self.world.step()
+            q, dq = self.world.joint_positions(), self.world.joint_velocities()
+            t, contacts = self.world.time, self.world.contacts()
+        return t, q, dq, contacts if self._reports.due(contacts, t) else None
+
+    @property
+    def time(self):
+        return self.world.time
+
+    def close(self):
+        with self.lock:
+            self.world.close()

@@ -260,6 +260,18 @@ class Scenario:
         q = np.abs(self.from_plane(xy) - self.start.center)
         return np.all(q <= self.start.half_extent + 1e-12, axis=-1)
 
+    def start_point(self, xy=None, rng=None):
+        """Where to start, (2,) metres: drawn from the start region with ``rng`` if one is given,
+        else ``xy`` if given (two finite numbers), else the start region's centre."""
+        if rng is not None:
+            return self.sample_starts(1, rng)[0]
+        if xy is None:
+            return self.start_center_m
+        point = np.asarray(xy, dtype=np.float64)
+        if point.shape != (2,) or not np.all(np.isfinite(point)):
+            raise ConfigError(f'start point: expected two finite numbers (m), got {xy!r}')
+        return point
+
     def sample_starts(self, n, rng=None):
         """``n`` points drawn uniformly from the start region, (n, 2) metres.
 
