@@ -3,27 +3,31 @@
 The FRI driver publishes joint states and TF but no end-effector pose topic, and tf2 is not
 available here, so this node computes it: ``lbr_link_ee`` in ``lbr_link_0`` by
 :func:`umanip_ros.core.robot.iiwa7.forward_kinematics`, as a PoseStamped carrying the joint state's
-stamp.  It works the same behind the real driver and behind ``iiwa_sim``.  A joint state that
-lacks one of ``joint_names``, holds NaN / inf, or whose arrays disagree in length is logged
-(throttled to one warning per ``warn_throttle_s``) and skipped.
+stamp.  It works the same behind the real driver and behind ``iiwa_sim``. A joint state that lacks
+one of ``joint_names``, holds NaN / inf, or whose arrays disagree in length is logged (throttled to
+one warning per ``warn_throttle_s``) and skipped.
 """
 
 import sys
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 
+from umanip_ros.core import checks
 from umanip_ros.core.data.schema import JOINT_STATE_TOPIC, POSE_FRAME, POSE_TOPIC
+from umanip_ros.core.errors import DataError, UmanipError
 from umanip_ros.core.robot import iiwa7
-from umanip_ros.core.errors import ConfigError, DataError, UmanipError
 from umanip_ros.nodes import convert
-from umanip_ros.nodes.run import run_node
+from umanip_ros.nodes.run import declare_parameters, run_node
 
 NODE_NAME = 'ee_pose'
+PARAMETERS = {
+    'joint_names': (list(iiwa7.JOINT_NAMES), 'joints A1..A7 in order, as the driver names them'),
+    'warn_throttle_s': (5.0, 's between warnings about bad joint states'),
+}
 
 
 class EndEffectorPublisher(Node):
@@ -31,21 +35,12 @@ class EndEffectorPublisher(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        self._joint_names = list(self.declare_parameter(
-            'joint_names', list(iiwa7.JOINT_NAMES),
-            ParameterDescriptor(description='joints A1..A7 in order, as the driver names them',
-                                read_only=True)).value)
-        self._throttle_s = self.declare_parameter(
-            'warn_throttle_s', 5.0,
-            ParameterDescriptor(description='s between warnings about bad joint states',
-                                read_only=True)).value
+        p = declare_parameters(self, PARAMETERS)
+        self._joint_names = list(p['joint_names'])
         if len(set(self._joint_names)) != iiwa7.N_JOINTS or \
                 len(self._joint_names) != iiwa7.N_JOINTS:
-            raise ConfigError(f'joint_names: expected {iiwa7.N_JOINTS} distinct names, got '
-                              f'{self._joint_names!r}')
-        if not self._throttle_s > 0:
-            raise ConfigError(f'warn_throttle_s: expected a positive number, got '
-                              f'{self._throttle_s!r}')
+            checks.fail('joint_names', f'{iiwa7.N_JOINTS} distinct names', self._joint_names)
+        self._throttle_s = checks.positive(p['warn_throttle_s'], 'warn_throttle_s')
         self.skipped = 0
         self._pub = self.create_publisher(PoseStamped, POSE_TOPIC, qos_profile_sensor_data)
         self.create_subscription(JointState, JOINT_STATE_TOPIC, self._on_joint_state,
