@@ -82,7 +82,7 @@ def test_resolve_conflicts_end_to_end_and_busy_meanwhile(curator, data_root):
     graph, node, call, call_async = curator
     before = _hashes(data_root / 'session_1')
     first = call_async()
-    graph.wait_for(lambda: node.busy is not None, 10.0, 'the job to start')
+    graph.wait_for(lambda: node.curating is not None, 10.0, 'the job to start')
     busy = call(timeout=10.0)                      # answered at once while the job runs
     assert not busy.success and busy.message.startswith('busy')
     assert not first.done()
@@ -128,7 +128,7 @@ def test_bad_input_fails_with_the_reason_and_the_node_stays_up(curator, data_roo
     reply = call(timeout=60.0)
     assert not reply.success and reason in reply.message, reply.message
     # Still answering, and nothing was written for the refused call.
-    assert node.busy is None
+    assert node.curating is None
     assert not call(timeout=60.0).success
     assert not any((data_root / 'curated').glob('nope*'))
 

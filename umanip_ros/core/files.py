@@ -3,13 +3,15 @@
 :func:`prepare_output` is the one guard of every command that writes a folder of results
 (curation, recorded demonstrations, the demo): the folder must be new or empty, and it never lies
 inside an input or holds one.  :func:`inside_root` is the curator node's sandbox: a path given by a
-remote caller is resolved (symlinks too) and refused when it leaves ``root``.
+remote caller is resolved (symlinks too) and refused when it leaves ``root``; :func:`new_folder`
+names a job's own output folder.
 """
 
 import json
 import os
 from pathlib import Path
 import shutil
+import time
 
 from umanip_ros.core.errors import ConfigError
 
@@ -56,6 +58,15 @@ def inside_root(root, value, name):
     path = (path if path.is_absolute() else Path(root) / path).resolve()
     if not path.is_relative_to(root):
         raise ConfigError(f'parameter {name!r}: {path} is outside data_root {root}; refused')
+    return path
+
+
+def new_folder(parent, name, now=None):
+    """A path ``<parent>/<name>_<YYYYmmdd_HHMMSS>`` that does not exist yet (``_2``, ... added)."""
+    stamp = time.strftime('%Y%m%d_%H%M%S', time.localtime(now))
+    path, k = Path(parent) / f'{name}_{stamp}', 2
+    while path.exists():
+        path, k = Path(parent) / f'{name}_{stamp}_{k}', k + 1
     return path
 
 

@@ -1,25 +1,15 @@
 """``curator``: the ``~/resolve_conflicts`` service runs the curation pipeline on recorded bags.
 
 A call of ``/curator/resolve_conflicts`` (std_srvs/Trigger) curates the bag or session folder
-named by the ``bag_path`` parameter with the hyperparameters of the node's parameters (tau, m,
-r, bandwidth, variant, ...; defaults in ``config/curator.yaml``, equal to
-:class:`umanip_ros.core.curation.params.CurationParams`) through
-:func:`umanip_ros.core.curation.pipeline.curate`.
-Each call writes into a new folder ``<output_dir>/<bag name>_<YYYYmmdd_HHMMSS>``: the curated
-bags, ``report.json``, the plots and the retrained policy; the input is only read.  The response
-carries ``success`` and a JSON ``message`` with the clusters, the samples removed, the output
-paths, the policy path and the durations; on failure ``success`` is false and the message is the
-reason (a bad bag, a bad parameter, a path outside ``data_root``).  Parameters are read at each
-call, so ``ros2 param set /curator bag_path ...`` between calls works.
-
-Paths: ``data_root`` (default: the working directory at start-up) bounds every path;
-``bag_path`` and ``output_dir`` may be relative to it, symlinks are resolved before the check, and
-a path outside it is refused.  ``output_dir`` defaults to ``<data_root>/curated``.
-
-Threads: the job runs in a worker thread; the service callback waits for it in a reentrant
-callback group under a multi-threaded executor, so the node keeps answering (parameters, a
-second call) and logs the job's progress.  A call while a job runs gets ``success=false`` and a
-message starting with ``busy`` at once.
+``bag_path`` with the node's curation parameters (defaults: ``config/curator.yaml``, equal to
+:class:`umanip_ros.core.curation.params.CurationParams`), read at each call, through
+:func:`umanip_ros.core.curation.pipeline.curate` into a new folder
+``<output_dir>/<bag name>_<YYYYmmdd_HHMMSS>``; the input is only read.  The reply is ``success``
+and a JSON summary (:func:`umanip_ros.core.curation.report.reply_summary`), or the reason of the
+failure.  Every path must lie inside ``data_root`` (:func:`umanip_ros.core.files.inside_root`).
+The job runs in the service's thread of a reentrant group under a multi-threaded executor, so the
+node keeps answering meanwhile; a call while a job runs gets ``busy ...`` at once.  Details:
+``docs/nodes_io.md``.
 """
 
 import json
@@ -27,49 +17,43 @@ import os
 from pathlib import Path
 import sys
 import threading
-import time
 import traceback
 
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
-from umanip_ros.core.curation.params import CurationParams, DEFAULTS, DESCRIPTIONS
-from umanip_ros.core.errors import ConfigError, UmanipError
-from umanip_ros.core.files import inside_root
 from umanip_ros.core.curation import report
+from umanip_ros.core.curation.params import CurationParams, DEFAULTS, DESCRIPTIONS
 from umanip_ros.core.curation.pipeline import curate
+from umanip_ros.core.errors import ConfigError, UmanipError
+from umanip_ros.core.files import inside_root, new_folder
 from umanip_ros.nodes.executor import MultiThreadedExecutor
-from umanip_ros.nodes.run import run_node
+from umanip_ros.nodes.run import declare_parameters, run_node
 
 NODE_NAME = 'curator'
 DEFAULT_OUTPUT = 'curated'
-
-PATH_PARAMETERS = {
-    'bag_path': 'bag or session folder to curate (relative: to data_root)',
-    'output_dir': 'parent of the output folders (relative: to data_root); empty: '
-                  '<data_root>/curated',
-    'data_root': 'every path must lie inside this folder; empty: the working directory',
+PARAMETERS = {
+    'bag_path': ('', 'bag or session folder to curate (relative: to data_root)'),
+    'output_dir': ('', 'parent of the output folders (relative: to data_root); empty: '
+                       '<data_root>/curated'),
+    'data_root': ('', 'every path must lie inside this folder; empty: the working directory'),
+    **{name: (default, DESCRIPTIONS[name]) for name, default in DEFAULTS.to_dict().items()},
 }
 
 
 class Curator(Node):
-    """The ``curator`` node; ``kwargs`` go to :class:`rclpy.node.Node` (context, ...)."""
+    """The ``curator`` node; ``curate`` runs a job (a fake in tests), ``kwargs`` go to
+    :class:`rclpy.node.Node` (context, ...)."""
 
-    def __init__(self, **kwargs):
+    def __init__(self, curate=curate, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        for name, description in PATH_PARAMETERS.items():
-            self.declare_parameter(name, '', ParameterDescriptor(
-                description=description, read_only=name == 'data_root'))
-        for name, default in DEFAULTS.to_dict().items():
-            self.declare_parameter(name, default, ParameterDescriptor(
-                description=DESCRIPTIONS[name]))
-        root = self.get_parameter('data_root').value or os.getcwd()
-        self.data_root = Path(os.path.expanduser(root)).resolve()
+        p = declare_parameters(self, PARAMETERS, writable=set(PARAMETERS) - {'data_root'})
+        self.data_root = Path(os.path.expanduser(p['data_root'] or os.getcwd())).resolve()
         if not self.data_root.is_dir():
             raise ConfigError(f"parameter 'data_root': {self.data_root} is not a folder")
         self._params()  # bad hyperparameters stop the node at start
+        self._curate = curate
         self._lock = threading.Lock()
         self._job = None
         self.create_service(Trigger, '~/resolve_conflicts', self._on_resolve_conflicts,
@@ -78,15 +62,12 @@ class Curator(Node):
                                f'{self.data_root}')
 
     @property
-    def busy(self):
+    def curating(self):
         """The bag being curated, or None."""
         return self._job
 
-    # -- parameters and paths -----------------------------------------------------------------
-
     def _params(self):
-        names = CurationParams().to_dict()
-        values = {name: self.get_parameter(name).value for name in names}
+        values = {name: self.get_parameter(name).value for name in DESCRIPTIONS}
         for name in ('state_names', 'action_names'):
             values[name] = list(values[name])
         return CurationParams.from_dict(values)
@@ -101,45 +82,34 @@ class Curator(Node):
             raise ConfigError(f"parameter 'bag_path': {bag} does not exist")
         base = inside_root(self.data_root, self.get_parameter('output_dir').value
                            or DEFAULT_OUTPUT, 'output_dir')
-        stamp = time.strftime('%Y%m%d_%H%M%S')
-        out = base / f'{bag.name}_{stamp}'
-        k = 2
-        while out.exists():
-            out = base / f'{bag.name}_{stamp}_{k}'
-            k += 1
-        return bag, out
-
-    # -- the service ----------------------------------------------------------------------------
+        return bag, new_folder(base, bag.name)
 
     def _on_resolve_conflicts(self, _request, response):
         with self._lock:
             if self._job is not None:
-                response.success = False
-                response.message = f'busy: curating {self._job}; try again when it is done'
-                return response
+                busy = f'busy: curating {self._job}; try again when it is done'
+                return self._answer(response, None, busy)
             try:
                 bag, out = self._job_paths()
                 params = self._params()
             except UmanipError as err:
-                return self._fail(response, str(err))
+                return self._answer(response, None, str(err))
             self._job = bag
         try:
-            result = {}
-            worker = threading.Thread(target=self._run, args=(bag, out, params, result),
-                                      name='curation', daemon=True)
-            worker.start()
-            worker.join()
+            summary, error = self._run(bag, out, params), None
+        except UmanipError as err:
+            summary, error = None, str(err)
+        except Exception as err:
+            # A bug in one job must not take the node down: answer with it, log it, go on.
+            self.get_logger().error(f'curation of {bag} failed unexpectedly:\n'
+                                    f'{traceback.format_exc()}')
+            summary, error = None, f'internal error: {err!r}'
         finally:
             with self._lock:
                 self._job = None
-        if 'error' in result:
-            return self._fail(response, result['error'])
-        response.success = True
-        response.message = json.dumps(result['summary'])
-        self.get_logger().info(f'curated {bag} into {out}')
-        return response
+        return self._answer(response, summary, error)
 
-    def _run(self, bag, out, params, result):
+    def _run(self, bag, out, params):
         logger = self.get_logger()
         logger.info(f'curating {bag} into {out} (tau {params.tau:g}, m {params.m:g}, '
                     f'r {params.r:g}, bandwidth {params.bandwidth:g}, {params.variant})')
@@ -147,20 +117,15 @@ class Curator(Node):
         def progress(label, step, steps, loss, eta_s):
             logger.info(f'{label}: step {step}/{steps}, loss {loss:.4f}, {eta_s:.0f} s left')
 
-        try:
-            summary = curate([bag], out, params, progress=progress, log=logger.info)
-            result['summary'] = report.reply_summary(summary, bag, out)
-        except UmanipError as err:
-            result['error'] = str(err)
-        except Exception as err:
-            # A bug in one job must not take the node down: answer with it, log it, go on.
-            logger.error(f'curation of {bag} failed unexpectedly:\n{traceback.format_exc()}')
-            result['error'] = f'internal error: {err!r}'
+        summary = self._curate([bag], out, params, progress=progress, log=logger.info)
+        logger.info(f'curated {bag} into {out}')
+        return report.reply_summary(summary, bag, out)
 
-    def _fail(self, response, reason):
-        response.success = False
-        response.message = reason
-        self.get_logger().warning(f'~/resolve_conflicts: {reason}')
+    def _answer(self, response, summary, reason):
+        response.success = summary is not None
+        response.message = json.dumps(summary) if response.success else reason
+        if not response.success:
+            self.get_logger().warning(f'~/resolve_conflicts: {reason}')
         return response
 
 
