@@ -70,3 +70,21 @@ def refuse_bad_updates(node, checks):
                 return SetParametersResult(successful=False, reason=f'{param.name}: {err}')
         return SetParametersResult(successful=True)
     node.add_on_set_parameters_callback(on_set)
+
+
+def core_logger(node):
+    """``log(level, line)`` onto the node's logger, for the core's ``log`` callbacks.
+
+    ``level`` is ``'info'``, ``'warn'`` or ``'error'``.
+    """
+    logger = node.get_logger()
+
+    def log(level, line):
+        # One call per severity: rclpy refuses a call site whose severity changes.
+        if level == 'error':
+            logger.error(line)
+        elif level == 'warn':
+            logger.warning(line)
+        else:
+            logger.info(line)
+    return log

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from umanip_ros.core.teleop import teleoperator as op
-from umanip_ros.core.errors import UmanipError
+from umanip_ros.core.errors import ConfigError, UmanipError
 from umanip_ros.core.task.scenario import load_scenario
 from umanip_ros.core.teleop.spacenav import ButtonGestures, SpaceMouse
 from umanip_ros.core.teleop.teacher import ScriptedTeacher
@@ -96,3 +96,78 @@ def test_sequence_is_enforced():
     operator.go(0.0)
     with pytest.raises(UmanipError, match='begin'):
         operator.begin(1)
+
+
+# ------------------------------------------------------------------------------------------------
+# The demonstration cycle of the scripted_teacher node
+
+MS = 1_000_000
+
+
+def make_cycle(**kwargs):
+    lines = []
+    cycle = op.scripted_cycle(load_scenario('one_obstacle'), seed=0, demonstrations=2,
+                              log=lambda level, line: lines.append((level, line)), **kwargs)
+    return cycle, lines
+
+
+def test_cycle_resets_through_the_simulator_then_waits_for_the_pose():
+    cycle, lines = make_cycle(simulator='/sim', settle_timeout=5.0)
+    assert cycle.status(0)['state'] == op.STATE_IDLE and cycle.status(MS) is None
+    cycle.pose(0, [0.5, 0.2])
+    index, route = cycle.start(MS)
+    assert index == 0 and cycle.busy and cycle.phase == op.STATE_RESETTING
+    with pytest.raises(UmanipError, match='resetting'):
+        cycle.start(2 * MS)
+    assert cycle.poll(2 * MS, reset_ready=False)[1] is False   # no simulator yet
+    assert cycle.poll(3 * MS, reset_ready=True)[1] is True     # ask for the reset once
+    assert cycle.poll(4 * MS, reset_ready=True)[1] is False
+    cycle.reset_done(5 * MS)
+    assert cycle.phase == op.STATE_SETTLING
+    cycle.poll(6 * MS)
+    assert cycle.phase == op.STATE_SETTLING                    # the old pose does not count
+    cycle.pose(7 * MS, cycle.operator.start_xy)
+    cycle.poll(8 * MS)
+    assert cycle.operator.state == op.STATE_STARTING and cycle.phase == op.STATE_STARTING
+    assert cycle.status(8 * MS)['route'] == route
+    assert lines[0][0] == 'info' and 'demonstration 0' in lines[0][1]
+
+
+def test_cycle_without_a_simulator_or_reset_starts_where_the_arm_is():
+    cycle, lines = make_cycle(simulator='/sim', settle_timeout=0.5)
+    cycle.pose(0, [0.5, 0.2])
+    cycle.start(0)
+    cycle.poll(int(0.4e9))
+    assert cycle.phase == op.STATE_RESETTING
+    cycle.poll(int(0.6e9))                      # nobody answered: start from where it is
+    assert cycle.operator.state == op.STATE_STARTING
+    assert lines[-1][0] == 'warn' and 'no simulator at /sim' in lines[-1][1]
+    cycle, lines = make_cycle(simulator=None)
+    cycle.pose(0, [0.5, 0.2])
+    cycle.start(0)
+    assert cycle.phase == op.STATE_SETTLING
+    cycle.poll(MS)
+    assert cycle.operator.state == op.STATE_STARTING
+
+
+def test_cycle_autostarts_its_demonstrations_after_a_pause():
+    cycle, _ = make_cycle(autostart=True, pause_s=1.0)
+    assert cycle.remaining == 2
+    cycle.poll(0)
+    assert not cycle.busy                                      # no pose yet
+    cycle.pose(0, [0.5, 0.2])
+    cycle.poll(MS)
+    assert cycle.busy and cycle.remaining == 1 and cycle.operator.index == 0
+    cycle.operator.state = cycle.phase = op.STATE_DONE         # as if it had finished
+    cycle.poll(2 * MS)
+    assert cycle.remaining == 1                                # the pause first
+    cycle.poll(2 * MS + int(1.0e9))
+    assert cycle.remaining == 0 and cycle.operator.index == 1
+
+
+@pytest.mark.parametrize('kwargs, name', [({'pause_s': 0.0}, 'pause_s'),
+                                          ({'first_index': -1}, 'first_index'),
+                                          ({'settle_timeout': -1.0}, 'settle_timeout')])
+def test_cycle_checks_its_parameters(kwargs, name):
+    with pytest.raises(ConfigError, match=name):
+        make_cycle(**kwargs)
