@@ -51,7 +51,7 @@ def array_to_pose(v, stamp, frame_id=POSE_FRAME):
     v = np.asarray(v, dtype=np.float64)
     msg = PoseStamped()
     msg.header.frame_id = frame_id
-    msg.header.stamp = stamp if isinstance(stamp, Time) else ns_to_time(stamp)
+    msg.header.stamp = _time(stamp)
     p, q = msg.pose.position, msg.pose.orientation
     p.x, p.y, p.z = float(v[0]), float(v[1]), float(v[2])
     q.x, q.y, q.z, q.w = float(v[3]), float(v[4]), float(v[5]), float(v[6])
@@ -59,10 +59,7 @@ def array_to_pose(v, stamp, frame_id=POSE_FRAME):
 
 
 def joint_state_to_arrays(msg, names):
-    """Positions (and velocities, zeros if absent) of ``names`` from a ``JointState``.
-
-    Raises KeyError naming the missing joint.
-    """
+    """Positions and velocities (zeros if absent) of ``names``; KeyError names a missing joint."""
     index = {n: i for i, n in enumerate(msg.name)}
     try:
         rows = [index[n] for n in names]
@@ -76,11 +73,15 @@ def joint_state_to_arrays(msg, names):
 
 def arrays_to_joint_state(names, q, dq, stamp):
     msg = JointState()
-    msg.header.stamp = stamp if isinstance(stamp, Time) else ns_to_time(stamp)
+    msg.header.stamp = _time(stamp)
     msg.name = list(names)
     msg.position = [float(x) for x in q]
     msg.velocity = [float(x) for x in dq]
     return msg
+
+
+def _time(stamp):  # a Time message, or integer ns
+    return stamp if isinstance(stamp, Time) else ns_to_time(stamp)
 
 
 def ns_to_time(ns):
@@ -100,14 +101,13 @@ def ns_to_clock(ns):
 def arrays_to_joy(axes, buttons, stamp):
     """A ``sensor_msgs/Joy`` as the spacenav driver sends it; ``stamp`` is a Time or ns."""
     msg = Joy()
-    msg.header.stamp = stamp if isinstance(stamp, Time) else ns_to_time(stamp)
+    msg.header.stamp = _time(stamp)
     msg.axes = [float(a) for a in axes]
     msg.buttons = [int(b) for b in buttons]
     return msg
 
 
-# The simulator's contact report: a DiagnosticArray with one status of this name, level WARN
-# while the arm touches something, OK otherwise.
+# The simulator's contact report: one DiagnosticStatus of this name, WARN while the arm touches.
 CONTACT_STATUS_NAME = 'iiwa_sim: contact'
 
 
@@ -119,29 +119,25 @@ def contacts_to_diagnostics(contacts, stamp, frame_id=BASE_FRAME):
     (a JSON list of ``{link, body, position, depth}``, positions in ``frame_id``, m).
     """
     msg = DiagnosticArray()
-    msg.header.stamp = stamp if isinstance(stamp, Time) else ns_to_time(stamp)
+    msg.header.stamp = _time(stamp)
     msg.header.frame_id = frame_id
     items = [{'link': c.link, 'body': c.body,
               'position': [round(float(x), 6) for x in c.position],
               'depth': round(float(c.depth), 6)} for c in contacts]
-    bodies = sorted({c['body'] for c in items})
-    links = sorted({c['link'] for c in items})
-    status = DiagnosticStatus(name=CONTACT_STATUS_NAME, hardware_id='iiwa_sim')
-    status.level = DiagnosticStatus.WARN if items else DiagnosticStatus.OK
-    status.message = describe_contacts(items) if items else 'no contact'
+    status = DiagnosticStatus(
+        name=CONTACT_STATUS_NAME, hardware_id='iiwa_sim',
+        level=DiagnosticStatus.WARN if items else DiagnosticStatus.OK,
+        message=describe_contacts(items) if items else 'no contact')
     status.values = [KeyValue(key='in_contact', value='true' if items else 'false'),
-                     KeyValue(key='bodies', value=','.join(bodies)),
-                     KeyValue(key='links', value=','.join(links)),
+                     KeyValue(key='bodies', value=','.join(sorted({c['body'] for c in items}))),
+                     KeyValue(key='links', value=','.join(sorted({c['link'] for c in items}))),
                      KeyValue(key='contacts', value=json.dumps(items))]
     msg.status = [status]
     return msg
 
 
 def diagnostics_to_contacts(msg):
-    """The contacts of a contact report as a list of dicts (empty when there is none).
-
-    Raises KeyError if ``msg`` holds no status named :data:`CONTACT_STATUS_NAME`.
-    """
+    """A contact report's contacts as dicts (none: empty); KeyError if it is no contact report."""
     for status in msg.status:
         if status.name == CONTACT_STATUS_NAME:
             values = {kv.key: kv.value for kv in status.values}

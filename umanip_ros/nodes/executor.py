@@ -16,6 +16,7 @@ second instead of 85-100).  Everything else is rclpy's.
 """
 
 import threading
+import time
 
 from rclpy import executors
 
@@ -70,3 +71,19 @@ class MultiThreadedExecutor(executors.MultiThreadedExecutor):
         for work in super()._wait_for_ready_callbacks(*args, **kwargs):
             if not self._executor.is_queued(work[0]):
                 yield work
+
+
+class NextRound:
+    """Awaiting this suspends an rclpy task (a coroutine callback) until the executor's next
+    round of callbacks, so that it waits without holding the executor."""
+
+    def __await__(self):
+        yield
+
+
+async def until_done(future, timeout_s):
+    """Wait in an rclpy coroutine callback, without holding the executor, until ``future`` (a
+    ``concurrent.futures.Future``; None: nothing to wait for) is done, ``timeout_s`` at most."""
+    deadline = time.monotonic() + timeout_s
+    while future is not None and not future.done() and time.monotonic() < deadline:
+        await NextRound()

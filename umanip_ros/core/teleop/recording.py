@@ -52,6 +52,16 @@ class Outcome:
     message: str
     done: Future = None
 
+    def reply(self):
+        """``(ok, message)`` once :attr:`done` is (the writer's report of the finished bag), or
+        at once when there is nothing to wait for; a failed or unfinished bag is not ok."""
+        if not self.ok or self.done is None:
+            return self.ok, self.message
+        try:
+            return True, str(self.done.result(timeout=0))
+        except (UmanipError, OSError, TimeoutError) as err:
+            return False, f'{self.message}; {err}'
+
 
 @dataclass
 class DemoInfo:
