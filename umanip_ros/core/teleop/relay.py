@@ -13,17 +13,18 @@ import threading
 
 import numpy as np
 
-from umanip_ros.core.data.schema import DEFAULT_STORAGE, POSE_FRAME, TWIST_FIELDS
+from umanip_ros.core.data.schema import (
+    COMMAND_TOPIC, DEFAULT_STORAGE, POSE_FRAME, SPACENAV_TWIST_TOPIC, TWIST_FIELDS)
 from umanip_ros.core.errors import DataError
 from umanip_ros.core.teleop.spacenav import ButtonGestures
 
 
 #: The relay's settings, name -> (default, meaning): the ``teleop_relay`` node's parameters.
 PARAMETERS = {
-    'rate_hz': (100.0, 'republish rate of /lbr/command/twist (Hz)'),
-    'input_timeout': (0.1, 's without /spacenav/twist after which the command is zero'),
-    'linear_scale': (1.0, 'm/s of command per unit of /spacenav/twist linear'),
-    'angular_scale': (1.0, 'rad/s of command per unit of /spacenav/twist angular'),
+    'rate_hz': (100.0, f'republish rate of {COMMAND_TOPIC} (Hz)'),
+    'input_timeout': (0.1, f's without {SPACENAV_TWIST_TOPIC} after which the command is zero'),
+    'linear_scale': (1.0, f'm/s of command per unit of {SPACENAV_TWIST_TOPIC} linear'),
+    'angular_scale': (1.0, f'rad/s of command per unit of {SPACENAV_TWIST_TOPIC} angular'),
     'dead_band': (0.005, 'input components below this magnitude count as zero (input units)'),
     'max_linear': (0.1, 'largest linear speed (norm) of the command, m/s'),
     'max_angular': (0.1, 'largest angular speed (norm) of the command, rad/s'),
