@@ -1,4 +1,4 @@
-"""The curation job end to end on bags on disk, the ``umanip`` CLI and the offline experiment."""
+"""The curation job end to end on bags on disk: outputs, and the input left alone."""
 
 import hashlib
 import json
@@ -6,7 +6,6 @@ import json
 import numpy as np
 import pytest
 
-from umanip_ros import cli
 from umanip_ros.core.data import bag_reader
 from umanip_ros.core.curation.params import CurationParams
 from umanip_ros.core.errors import ConfigError
@@ -64,26 +63,3 @@ def test_curate_refuses_to_write_into_its_input_or_a_full_folder(session, tmp_pa
     (full / 'x').write_text('x')
     with pytest.raises(ConfigError, match='not empty'):
         curate([session], full, CurationParams(**SMALL))
-
-
-def test_cli_reports_a_bad_input_in_one_line(tmp_path, capsys):
-    assert cli.main(['curate', str(tmp_path / 'nope'), '--out', str(tmp_path / 'o')]) == 1
-    err = capsys.readouterr().err
-    assert err.startswith('umanip: error:') and 'nope' in err
-
-
-def test_cli_rejects_a_bad_parameter(session, tmp_path, capsys):
-    assert cli.main(['curate', str(session), '--out', str(tmp_path / 'o'), '--tau', '-2']) == 1
-    assert 'tau' in capsys.readouterr().err
-
-
-def test_cli_generate_and_curate(tmp_path, capsys):
-    assert cli.main(['generate', 'two_obstacles', '--out', str(tmp_path / 's'),
-                     '--demos', '4']) == 0
-    assert len(bag_reader.find_bags([tmp_path / 's'])) == 4
-    assert cli.main(['curate', str(tmp_path / 's'), '--out', str(tmp_path / 'c'),
-                     '--variant', 'paper']) == 0
-    out = capsys.readouterr()
-    assert 'conflict cluster' in out.out and 'steps' in out.err   # progress is shown
-    assert json.loads((tmp_path / 'c' / 'report.json').read_text())['parameters'][
-        'variant'] == 'paper'

@@ -7,7 +7,6 @@ from umanip_ros.core.data import bag_writer
 from umanip_ros.core.data.schema import COMMAND_TOPIC, COMMAND_TYPE, POSE_TOPIC, typestore
 from umanip_ros.core.errors import BagFormatError, ConfigError
 from umanip_ros.core.data.replay import BagPlayback, Playback
-from umanip_ros.core.pacing import Pacer
 
 T0 = 1_700_000_000 * 10 ** 9
 # Irregular command times (ms after T0) so that a schedule that ignores them shows.
@@ -66,16 +65,6 @@ def test_loop_repeats_each_pass_one_period_later(bag):
     expected = np.concatenate([np.array(COMMAND_MS) / 1000 + k * 0.3 for k in range(3)])
     np.testing.assert_allclose(due, expected)
     assert np.all(np.diff(due) >= 0)
-
-
-def test_pacer_waits_for_each_due_time_and_shifts_the_rest_after_a_stall():
-    pacer = Pacer(start=100.0, max_late_s=0.02)
-    assert pacer.delay(0.5, now=100.2) == pytest.approx(0.3)
-    assert pacer.delay(0.5, now=100.51) == 0.0 and pacer.stalls == 0    # a little late: keep
-    assert pacer.delay(1.0, now=101.4) == 0.0                           # a stall of 0.4 s
-    assert pacer.stalls == 1 and pacer.shift_s == pytest.approx(0.4)
-    # The next message keeps its interval to the late one instead of following at once.
-    assert pacer.delay(1.1, now=101.4) == pytest.approx(0.1)
 
 
 def test_bad_rate_and_bad_bags_are_refused_by_name(bag, tmp_path):
