@@ -1,5 +1,5 @@
 # Parameters of the curator node (ros2 run umanip_ros curator --ros-args --params-file ...).
-# The curation defaults here must equal umanip_ros/core/config.py's CurationParams (a test checks).
+# The curation defaults here equal CurationParams (core/curation/params.py); a test checks.
 curator:
   ros__parameters:
     bag_path: ''          # bag or session folder to curate (inside data_root)

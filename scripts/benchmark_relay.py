@@ -4,7 +4,7 @@
 The relay runs in its own process, as ``ros2 run umanip_ros teleop_relay`` would, with its
 default executor; this script is the space mouse and the robot, the space mouse in a process of
 its own (``--sender process``, as on the robot; ``--sender thread`` puts it beside the
-receiver in this process, as before 2026-12-12).  The space mouse publishes ``/spacenav/twist``
+receiver in this process).  The space mouse publishes ``/spacenav/twist``
 at ``--rate`` (1000 Hz) for ``--duration`` s with a sequence number in ``linear.x`` (the relay
 runs with scale 1, no dead band and no effective speed limit, so its command carries the number
 unchanged) and ``/lbr/state/pose`` at ``--pose-rate`` (100 Hz), and records one demonstration

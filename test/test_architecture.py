@@ -145,3 +145,11 @@ def test_umanip_help_does_not_import_torch():
                            'try:\n    cli.main(["curate", "--help"])\nexcept SystemExit:\n'
                            '    pass')
     assert not {'torch', 'sklearn', 'scipy', 'rclpy'} & loaded
+
+
+def test_the_public_api_keeps_its_names():
+    import umanip_ros.core as core
+    for name in ('ConflictResolver', 'BCPolicy', 'MDNPolicy', 'load_policy', 'read_dataset',
+                 'AleatoricUncertainty', 'CurationParams', 'curate', 'Dataset', 'load_scenario',
+                 'UmanipError', 'BagFormatError', 'ConfigError', 'DataError'):
+        assert name in core.__all__ and getattr(core, name).__name__ == name

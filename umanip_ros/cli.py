@@ -188,7 +188,7 @@ def build_parser():
                       help='run every node in a process of its own (default)')
     mode.add_argument('--embedded', dest='processes', action='store_false',
                       help='run every node in this process on one MultiThreadedExecutor '
-                           '(slower on 2 cores, see docs/demo.md)')
+                           '(all nodes share one interpreter lock, see docs/demo.md)')
     p.add_argument('--domain-id', type=int,
                    help='ROS_DOMAIN_ID of the demo and its nodes (default: a random free one)')
     p.add_argument('--record-rtf', type=float, default=4.0,

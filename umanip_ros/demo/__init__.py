@@ -9,11 +9,11 @@ then drives the simulated arm with the ``policy`` node from the evaluator's star
 ``/iiwa_sim/reset`` puts the arm at a start, ``/policy/enable`` switches the policy on, and a trial
 ends at the goal (success), at the first contact on ``/lbr/sim/contact`` (collision) or after
 ``evaluation.timeout_s`` of sim time (timeout; :mod:`umanip_ros.core.evaluation.trials`). The nodes
-run as separate processes (the default: on 2 cores the only way to run faster than real time) or
-all in this process on one :class:`MultiThreadedExecutor` (``--embedded``). The demo uses its own
-``ROS_DOMAIN_ID`` and keeps discovery on the loopback interface, for itself and its child
-processes.  The relay stays out of the evaluation graph: it would republish its (zero) command
-beside the policy's.
+run as separate processes (the default: each node has an interpreter of its own, so the graph uses
+every core) or all in this process on one :class:`MultiThreadedExecutor` (``--embedded``). The demo
+uses its own ``ROS_DOMAIN_ID`` and keeps discovery on the loopback interface, for itself and its
+child processes.  The relay stays out of the evaluation graph: it would republish its (zero)
+command beside the policy's.
 """
 
 import time

@@ -121,7 +121,7 @@ class Graph:
         if name in OWN_EXECUTOR:
             # The relay's callbacks share one mutually exclusive group and must keep up with
             # every input and pose to record them in step; under the shared multi-threaded
-            # executor they fell behind and the recorded states and commands came apart (its
+            # executor they fall behind and the recorded states and commands come apart (its
             # main spins it single-threaded for the same reason).
             from rclpy.executors import SingleThreadedExecutor
             executor = SingleThreadedExecutor(context=self.context)

@@ -4,15 +4,15 @@ rclpy's :class:`rclpy.executors.MultiThreadedExecutor` (Jazzy, 7.1.6 on PyPI) ha
 callback to a thread pool as a task, and on its next round yields again every task that is not
 executing yet, including those still waiting in the pool's queue.  Those are submitted again and
 the round returns without waiting, so the spinning thread loops, the queue fills with duplicates
-and the pool's threads starve: with a 100 Hz timer and one subscription in one executor, the
-timer fell to 3-15 calls a second within seconds on this machine.  The fix upstream
-(ros2/rclpy#1547) is not in the Jazzy wheels.
+and the pool's threads starve: a 100 Hz timer beside one subscription falls far below its rate.
+The fix upstream (ros2/rclpy#1547) is not in the Jazzy wheels.
 
 :class:`MultiThreadedExecutor` here skips the tasks that sit in its pool's queue, so a round with
 nothing new waits on the wait set as it should, and gives a pool thread up to
-``HANDOVER_TIMEOUT_S`` to pick each new task up before the next round (with the skipping alone,
-the spinning thread still held the interpreter lock and the test timer ran at 11-32 calls a
-second instead of 85-100).  Everything else is rclpy's.
+``HANDOVER_TIMEOUT_S`` to pick each new task up before the next round: with the skipping alone,
+the spinning thread goes on holding the interpreter lock and the pool's threads still start the
+tasks late.  Everything else is rclpy's.  :class:`NextRound` and :func:`until_done` let a
+coroutine callback wait without holding the executor.
 """
 
 import threading

@@ -90,7 +90,7 @@ class _Policy:
         self
         """
         # torch is needed to train only; importing it here keeps loading and running a saved
-        # policy torch-free (about a second less start-up for a control node, no torch needed).
+        # policy torch-free: a control node starts faster and needs no torch.
         import torch
 
         from umanip_ros.core.policy import nets
@@ -163,7 +163,7 @@ class _Policy:
             raise DataError('states holds NaN or inf')
         h = x
         for w, b in self._hidden_layers:
-            # np.dot rather than @: for one state it costs about a third less.
+            # np.dot rather than @: less call overhead for a single state.
             h = np.tanh(np.dot(h, w) + b)
         return h
 

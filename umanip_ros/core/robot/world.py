@@ -49,8 +49,8 @@ MOTOR_POSITION_GAINS = [1.0] * iiwa7.N_JOINTS
 MOTOR_VELOCITY_GAINS = [1.0] * iiwa7.N_JOINTS
 # pybullet reports contact points a little before touching; closer than this counts as touching.
 CONTACT_DISTANCE = 1e-3
-# The physics step (s): 2 ms keeps the contacts stable and runs about 30 times faster than real
-# time.  A control period is a whole number of them.
+# The physics step (s): short enough to keep the contacts stable.  A control period is a whole
+# number of them.
 TIME_STEP = 0.002
 
 
