@@ -94,7 +94,7 @@ def cmd_demo(args):
     if args.offline:
         return cmd_demo_offline(args)
     from umanip_ros import demo
-    from umanip_ros.core.evaluation.results import format_results, PAPER_SCENARIOS
+    from umanip_ros.core.evaluation.results import PAPER_SCENARIOS
     from umanip_ros.core.task.scenario import load_scenario
     scenarios = [load_scenario(s) for s in (args.scenario or PAPER_SCENARIOS)]
     out = prepare_output(args.out, replace=args.force, hint=FORCE_HINT)
@@ -102,17 +102,12 @@ def cmd_demo(args):
                        params=_params(args), processes=args.processes,
                        domain_id=args.domain_id, record_rtf=args.record_rtf,
                        eval_rtf=args.eval_rtf, log=log, progress=ProgressPrinter())
-    log('')
-    log(format_results(results))
-    log('')
-    log(f'results: {out / "results.json"} (plots under {out}/<scenario>/), '
-        f'{results["duration_s"]:.0f} s')
-    return 0
+    return _print_results(results, out)
 
 
 def cmd_demo_offline(args):
     from umanip_ros.core.evaluation.experiment import run_scenario
-    from umanip_ros.core.evaluation.results import format_results, PAPER_SCENARIOS
+    from umanip_ros.core.evaluation.results import PAPER_SCENARIOS
     from umanip_ros.core.task.scenario import load_scenario
     scenarios = [load_scenario(s) for s in (args.scenario or PAPER_SCENARIOS)]
     out = prepare_output(args.out, replace=args.force, hint=FORCE_HINT)
@@ -126,6 +121,11 @@ def cmd_demo_offline(args):
         write_json(out / 'results.json', results)
     results['duration_s'] = round(time.monotonic() - t0, 1)
     write_json(out / 'results.json', results)
+    return _print_results(results, out)
+
+
+def _print_results(results, out):
+    from umanip_ros.core.evaluation.results import format_results
     log('')
     log(format_results(results))
     log('')
