@@ -15,9 +15,9 @@ import sys
 import pytest
 
 from umanip_ros import demo
-from umanip_ros.demo import graph
 from umanip_ros.core.errors import ConfigError
 from umanip_ros.core.task.scenario import load_scenario
+from umanip_ros.demo import graph
 
 SCENARIO = 'one_obstacle'
 DEMOS = 3

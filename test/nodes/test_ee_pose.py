@@ -12,8 +12,8 @@ from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 
 from umanip_ros.core import paths
-from umanip_ros.core.robot import iiwa7
 from umanip_ros.core.errors import ConfigError
+from umanip_ros.core.robot import iiwa7
 from umanip_ros.core.robot.world import IiwaWorld
 from umanip_ros.nodes import convert
 from umanip_ros.nodes.ee_pose import EndEffectorPublisher

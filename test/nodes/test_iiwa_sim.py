@@ -23,9 +23,9 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from umanip_ros.core import paths
-from umanip_ros.core.robot import iiwa7
 from umanip_ros.core.data.schema import TOOL_DOWN_QUAT
 from umanip_ros.core.errors import ConfigError
+from umanip_ros.core.robot import iiwa7
 from umanip_ros.core.task.scenario import load_scenario
 from umanip_ros.nodes import convert
 from umanip_ros.nodes.ee_pose import EndEffectorPublisher

@@ -15,8 +15,8 @@ from std_srvs.srv import SetBool
 
 from umanip_ros.core import paths
 from umanip_ros.core.data.schema import COMMAND_TOPIC, POSE_TOPIC
-from umanip_ros.core.robot.control import clamp_twist
 from umanip_ros.core.policy import BCPolicy, load_policy
+from umanip_ros.core.robot.control import clamp_twist
 from umanip_ros.nodes import convert
 from umanip_ros.nodes.policy import DEFAULTS, PolicyRunner
 

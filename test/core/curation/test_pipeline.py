@@ -6,11 +6,11 @@ import json
 import numpy as np
 import pytest
 
-from umanip_ros.core.data import bag_reader
 from umanip_ros.core.curation.params import CurationParams
+from umanip_ros.core.curation.pipeline import curate
+from umanip_ros.core.data import bag_reader
 from umanip_ros.core.errors import ConfigError
 from umanip_ros.core.evaluation.experiment import write_demonstration_bags
-from umanip_ros.core.curation.pipeline import curate
 from umanip_ros.core.policy import load_policy
 from umanip_ros.core.task.scenario import load_scenario
 from umanip_ros.core.teleop.teacher import generate_demonstrations

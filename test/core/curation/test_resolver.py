@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from umanip_ros.core.errors import ConfigError, DataError
 from umanip_ros.core.curation.resolver import (
     ConflictResolver, branch_span, cluster_uncertain, episode_choices, find_action_choices,
     mean_nn_distance, outside_choice, select_uncertain, visit_order,
 )
+from umanip_ros.core.errors import ConfigError, DataError
 
 FAST = dict(mean_steps=600, variance_steps=600)
 

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from umanip_ros.core.data import bag_writer
+from umanip_ros.core.data.replay import BagPlayback, Playback
 from umanip_ros.core.data.schema import COMMAND_TOPIC, COMMAND_TYPE, POSE_TOPIC, typestore
 from umanip_ros.core.errors import BagFormatError, ConfigError
-from umanip_ros.core.data.replay import BagPlayback, Playback
 
 T0 = 1_700_000_000 * 10 ** 9
 # Irregular command times (ms after T0) so that a schedule that ignores them shows.

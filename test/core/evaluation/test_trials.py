@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from umanip_ros.core.errors import DataError
-from umanip_ros.core.task.scenario import load_scenario
 from umanip_ros.core.evaluation.trials import Trial, summarize
+from umanip_ros.core.task.scenario import load_scenario
 
 
 @pytest.fixture(scope='module')

@@ -8,9 +8,9 @@ import pybullet
 import pytest
 from scipy.spatial.transform import Rotation
 
-from umanip_ros.core.robot import iiwa7
 from umanip_ros.core.data.schema import TOOL_DOWN_QUAT
 from umanip_ros.core.errors import ConfigError, DataError
+from umanip_ros.core.robot import iiwa7
 from umanip_ros.core.task.scenario import list_scenarios, load_scenario
 
 

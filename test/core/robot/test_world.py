@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from umanip_ros.core.robot import iiwa7
 from umanip_ros.core.errors import ConfigError, DataError
-from umanip_ros.core.task.scenario import load_scenario
+from umanip_ros.core.robot import iiwa7
 from umanip_ros.core.robot.world import (STYLUS_LENGTH, STYLUS_RADIUS, TABLE_GAP, BoxObstacle,
                                          CylinderObstacle, IiwaWorld, obstacles_from_scenario)
+from umanip_ros.core.task.scenario import load_scenario
 
 PLANE = 0.30
 

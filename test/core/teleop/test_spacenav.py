@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from umanip_ros.core.teleop import spacenav
 from umanip_ros.core.errors import ConfigError
+from umanip_ros.core.teleop import spacenav
 from umanip_ros.core.teleop.spacenav import ButtonGestures, SpaceMouse
 
 

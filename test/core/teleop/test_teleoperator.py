@@ -7,9 +7,9 @@ A point mass stands in for the robot, driven the way a relay drives the real one
 import numpy as np
 import pytest
 
-from umanip_ros.core.teleop import teleoperator as op
 from umanip_ros.core.errors import ConfigError, UmanipError
 from umanip_ros.core.task.scenario import load_scenario
+from umanip_ros.core.teleop import teleoperator as op
 from umanip_ros.core.teleop.spacenav import ButtonGestures, SpaceMouse
 from umanip_ros.core.teleop.teacher import ScriptedTeacher
 

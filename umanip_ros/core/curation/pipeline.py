@@ -15,11 +15,11 @@ import time
 from pathlib import Path
 
 from umanip_ros.core.curation import plots, report
-from umanip_ros.core.files import prepare_output, write_json
-from umanip_ros.core.data import bag_reader, bag_writer
 from umanip_ros.core.curation.params import CurationParams
-from umanip_ros.core.policy import BCPolicy
 from umanip_ros.core.curation.resolver import ConflictResolver
+from umanip_ros.core.data import bag_reader, bag_writer
+from umanip_ros.core.files import prepare_output, write_json
+from umanip_ros.core.policy import BCPolicy
 
 
 def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True, scenario=None):

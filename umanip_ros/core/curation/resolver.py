@@ -32,8 +32,8 @@ from sklearn.neighbors import KernelDensity
 
 from umanip_ros.core import checks
 from umanip_ros.core.curation.params import DEFAULTS, VARIANTS
-from umanip_ros.core.policy.normalize import Normalizer, check_xy
 from umanip_ros.core.curation.uncertainty import AleatoricUncertainty
+from umanip_ros.core.policy.normalize import Normalizer, check_xy
 
 
 @dataclass

@@ -23,11 +23,11 @@ import threading
 import numpy as np
 import pybullet
 
-from umanip_ros.core.robot import iiwa7
-from umanip_ros.core.robot.control import clamp_twist, TwistController
 from umanip_ros.core import checks
 from umanip_ros.core.data.schema import BASE_FRAME, EE_FRAME
 from umanip_ros.core.errors import ConfigError, DataError
+from umanip_ros.core.robot import iiwa7
+from umanip_ros.core.robot.control import clamp_twist, TwistController
 from umanip_ros.core.task.scenario import load_scenario
 
 # Geometry of the world around the plane (m).  The stylus hangs STYLUS_LENGTH below the flange;

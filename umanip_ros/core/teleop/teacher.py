@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from umanip_ros.core.data.dataset import Dataset
 from umanip_ros.core import checks
+from umanip_ros.core.data.dataset import Dataset
 from umanip_ros.core.errors import ConfigError, UmanipError
 
 # Separate random streams, so that the route plan, each demonstration and the evaluator's start

@@ -13,10 +13,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from umanip_ros.core.teleop import spacenav
-from umanip_ros.core.teleop.teacher import ScriptedTeacher
 from umanip_ros.core import checks
 from umanip_ros.core.errors import UmanipError
+from umanip_ros.core.teleop import spacenav
+from umanip_ros.core.teleop.teacher import ScriptedTeacher
 
 STATE_IDLE = 'idle'          # no demonstration planned
 STATE_READY = 'ready'        # planned (begin), waiting for go: the arm is being put at the start
