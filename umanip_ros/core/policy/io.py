@@ -12,6 +12,7 @@ import numpy as np
 from safetensors import SafetensorError
 from safetensors.numpy import load_file, save_file
 
+from umanip_ros.core import checks
 from umanip_ros.core.errors import ConfigError, DataError
 from umanip_ros.core.policy.estimators import BCPolicy, check_names, MDNPolicy
 from umanip_ros.core.policy.normalize import Normalizer
@@ -149,9 +150,10 @@ def _policy_from_config(config, config_path):
         raise bad(str(e)) from e
 
     for key in ('n_states', 'n_actions'):
-        n = config.get(key)
-        if not isinstance(n, int) or isinstance(n, bool) or n < 1:
-            raise bad(f'{key} must be a positive integer, got {n!r}')
+        try:
+            checks.integer(config.get(key), key)
+        except ConfigError as e:
+            raise bad(str(e)) from e
     policy.n_features_in_ = config['n_states']
     policy.n_actions_ = config['n_actions']
     for key, n in (('state_names', policy.n_features_in_), ('action_names', policy.n_actions_)):

@@ -134,9 +134,7 @@ class ScriptedTeacher:
         ``route`` forces a route (by name) and ``start`` a start point (metres); by default both
         come from the plan and the start region.
         """
-        index = int(index)
-        if index < 0:
-            raise UmanipError(f'demonstration index: expected an integer >= 0, got {index}')
+        index = checks.integer(index, 'index', low=0)
         rng = np.random.default_rng([self.seed, index, STREAM_DEMO])
         drawn_start = self.scenario.sample_starts(1, rng)[0]
         if route is None:
