@@ -29,3 +29,9 @@ def test_paper_defaults():
 def test_bad_parameters_are_named(values, name):
     with pytest.raises(ConfigError, match=name):
         CurationParams.from_dict({**CurationParams().to_dict(), **values})
+
+
+def test_every_parameter_is_described_and_the_defaults_are_the_dataclass():
+    from umanip_ros.core.curation.params import DEFAULTS, DESCRIPTIONS
+    assert list(DESCRIPTIONS) == list(CurationParams().to_dict())
+    assert DEFAULTS.to_dict() == CurationParams().to_dict()
