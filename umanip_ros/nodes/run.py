@@ -4,15 +4,16 @@
 configuration logs one fatal line naming the parameter and exits with status 1), spin until
 Ctrl-C or an external shutdown, then destroy the node and shut down cleanly.
 :func:`declare_parameters` declares a node's parameters from one table of defaults and
-descriptions, all together at the top of its ``__init__``; :func:`refuse_bad_updates` checks the
-writable ones when they are set.
+descriptions, all together at the top of its ``__init__`` (:func:`defaults` lists them for the
+``config/<node>.yaml`` tests); :func:`refuse_bad_updates` checks the writable ones when they are
+set; :func:`core_logger` hands the node's logger to the core's ``log(level, line)`` callbacks.
 """
 
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 import rclpy
 from rclpy.exceptions import ParameterException
-from rclpy.parameter import Parameter
 from rclpy.executors import ExternalShutdownException
+from rclpy.parameter import Parameter
 
 from umanip_ros.core.errors import ConfigError, UmanipError
 
