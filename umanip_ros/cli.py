@@ -12,6 +12,7 @@ from pathlib import Path
 
 from umanip_ros.core.curation.params import (
     CurationParams, DEFAULTS, DESCRIPTIONS, VARIANTS)
+from umanip_ros.core.data.schema import COMMAND_TOPIC, JOINT_STATE_TOPIC, POSE_TOPIC
 from umanip_ros.core.errors import UmanipError
 from umanip_ros.core.files import prepare_output, write_json
 
@@ -59,9 +60,16 @@ def _params(args):
     return CurationParams.from_dict(values)
 
 
+def _source(args):
+    """The bag source of the topic options: the iiwa 7's, poses from joint states if needed."""
+    from umanip_ros.core.robot import iiwa7
+    return iiwa7.bag_source(args.command_topic, args.pose_topic, args.joint_topic)
+
+
 def cmd_curate(args):
     from umanip_ros.core.curation.pipeline import curate
-    summary = curate(args.inputs, args.out, _params(args), progress=ProgressPrinter(), log=log)
+    summary = curate(args.inputs, args.out, _params(args), progress=ProgressPrinter(), log=log,
+                     source=_source(args))
     c = summary['counts']
     log(f'{c["conflict_clusters"]} conflict cluster(s), removed {c["removed"]} of '
         f'{c["samples"]} samples in {summary["durations"]["total_s"]:.1f} s')
@@ -158,10 +166,20 @@ def build_parser():
             p.add_argument(option, help=f'{DESCRIPTIONS[name]}, comma separated (default '
                                         f'{_default(name)})')
 
+    def topic_options(p):
+        for option, default, what in (
+                ('--command-topic', COMMAND_TOPIC, 'Twist or TwistStamped commands'),
+                ('--pose-topic', POSE_TOPIC, 'PoseStamped poses of lbr_link_ee'),
+                ('--joint-topic', JOINT_STATE_TOPIC, 'JointState of the arm: the poses by '
+                                                     'forward kinematics where a bag has none')):
+            p.add_argument(option, default=default, help=f'{what} (default {default})')
+
     p = sub.add_parser('curate', help='resolve the conflicts in recorded bags')
-    p.add_argument('inputs', nargs='+', metavar='BAG_OR_DIR')
+    p.add_argument('inputs', nargs='+', metavar='BAG_OR_DIR',
+                   help='bag folders, .mcap / .db3 files, or folders of them')
     p.add_argument('--out', required=True, help='new or empty output folder')
     curation_options(p)
+    topic_options(p)
     p.set_defaults(func=cmd_curate)
 
     p = sub.add_parser('generate', help="record a scenario's scripted teacher into bags")

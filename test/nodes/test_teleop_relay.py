@@ -221,6 +221,18 @@ def test_recording_holds_every_message_sent(relay_graph, tmp_path):
     assert [v for v in relayed if v] == inputs
     assert f'{len(streams.commands)} commands, {n} poses' in reply.message
     assert len(bag_reader.read_dataset(tmp_path / 's')) > 0
+    # As rosbag2 does: the profiles the publishers offered (the relay's own command publisher,
+    # the probe's reliable pose publisher) as discovery reports them (DDS does not carry the
+    # history depth: rosbag2's own bags say 0 too), and the distro.
+    info = yaml.safe_load((tmp_path / 's' / 'demo_000' / 'metadata.yaml').read_text())[
+        'rosbag2_bagfile_information']
+    offered = {t['topic_metadata']['name']: t['topic_metadata']['offered_qos_profiles']
+               for t in info['topics_with_message_count']}
+    assert [(p['reliability'], p['durability']) for p in offered[COMMAND_TOPIC]] == \
+        [('reliable', 'volatile')]
+    assert [(p['reliability'], p['durability']) for p in offered[POSE_TOPIC]] == \
+        [('reliable', 'volatile')]
+    assert info['ros_distro'] == 'jazzy'
 
 
 def test_buttons_start_stop_and_discard(relay_graph, tmp_path):

@@ -2,9 +2,10 @@
 
 :func:`prepare_output` is the one guard of every command that writes a folder of results
 (curation, recorded demonstrations, the demo): the folder must be new or empty, and it never lies
-inside an input or holds one.  :func:`inside_root` is the curator node's sandbox: a path given by a
-remote caller is resolved (symlinks too) and refused when it leaves ``root``; :func:`new_folder`
-names a job's own output folder.
+inside an input or holds one.  :func:`inside_root` and :func:`refuse_outside` are the curator
+node's sandbox: a path given by a remote caller, and every file a job opens or writes for it, is
+resolved (symlinks too) and refused when it leaves ``root``; :func:`new_folder` names a job's own
+output folder.
 """
 
 import json
@@ -59,6 +60,20 @@ def inside_root(root, value, name):
     if not path.is_relative_to(root):
         raise ConfigError(f'parameter {name!r}: {path} is outside data_root {root}; refused')
     return path
+
+
+def refuse_outside(root, path):
+    """``path`` resolved (symlinks too); a :class:`ConfigError` when it leaves ``root``.
+
+    Every file a job opens for a remote caller goes through this right before it is opened, so
+    that a symlink inside ``root`` cannot lead out of it.
+    """
+    path = Path(path)
+    real = path.resolve()
+    if not real.is_relative_to(Path(root).resolve()):
+        shown = f'{path} (a link to {real})' if real != path.absolute() else str(real)
+        raise ConfigError(f'{shown} is outside data_root {root}; refused')
+    return real
 
 
 def new_folder(parent, name, now=None):

@@ -23,10 +23,10 @@ from umanip_ros.core.data.schema import (
 from umanip_ros.core.teleop.recording import RecordingSession
 from umanip_ros.core.teleop.relay import PARAMETERS, Relay
 from umanip_ros.core.teleop.shaping import CommandHold, CommandShaper
-from umanip_ros.nodes import convert
+from umanip_ros.nodes import convert, qos
 from umanip_ros.nodes.executor import until_done
 from umanip_ros.nodes.input_thread import InputThread
-from umanip_ros.nodes.run import core_logger, declare_parameters, defaults, run_node
+from umanip_ros.nodes.run import core_logger, declare_parameters, run_node
 
 NODE_NAME = 'teleop_relay'
 WARN_THROTTLE_S = 5.0
@@ -42,8 +42,6 @@ POSE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
 #: holds the GIL, a new input waits at most this long for the relay's thread.
 SWITCH_INTERVAL_S = 0.0005
 
-DEFAULTS = defaults(PARAMETERS)
-
 
 class TeleopRelay(Node):
     """The ``teleop_relay`` node; ``kwargs`` go to :class:`rclpy.node.Node` (context, ...)."""
@@ -55,7 +53,9 @@ class TeleopRelay(Node):
         shaper = CommandShaper(p['linear_scale'], p['angular_scale'], p['dead_band'],
                                p['max_linear'], p['max_angular'], p['axes'])
         self._log = core_logger(self)
-        session = RecordingSession(p['output_dir'], p['session'], p['storage'], log=self._log)
+        recorded = (COMMAND_TOPIC, POSE_TOPIC)
+        session = RecordingSession(p['output_dir'], p['session'], p['storage'], log=self._log,
+                                   offered_qos=lambda: qos.offered_qos(self, recorded))
         relay_group = MutuallyExclusiveCallbackGroup()
         self._pub = self.create_publisher(Twist, COMMAND_TOPIC, COMMAND_QOS,
                                           callback_group=relay_group)

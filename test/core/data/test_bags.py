@@ -8,6 +8,7 @@ from mcap_ros2.decoder import DecoderFactory
 import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
+import yaml
 
 from umanip_ros.core.data import bag_reader, bag_writer, schema
 from umanip_ros.core.errors import BagFormatError, ConfigError, DataError
@@ -314,19 +315,8 @@ def test_a_truncated_mcap_and_a_broken_metadata_file_are_named(tmp_path):
     other = tmp_path / 'other'
     _straight_demo(other)
     (other / 'metadata.yaml').write_text('rosbag2_bagfile_information: [\n : :\n')
-    with pytest.raises(BagFormatError, match=f'{other}: cannot read the bag.*metadata.yaml'):
+    with pytest.raises(BagFormatError, match=f'{other / "metadata.yaml"}:2:2: not valid YAML'):
         bag_reader.read_dataset(other)
-
-
-def test_a_bag_without_metadata_is_refused_with_a_reindex_hint(tmp_path):
-    session = tmp_path / 'session'
-    _straight_demo(session / 'demo_000')
-    _straight_demo(session / 'demo_001')
-    (session / 'demo_001' / 'metadata.yaml').unlink()
-    for path in (session, session / 'demo_001'):
-        with pytest.raises(BagFormatError, match=f'{session / "demo_001"}: holds demo_001.mcap '
-                                                 r'but no metadata.yaml.*ros2 bag reindex'):
-            bag_reader.read_dataset(path)
 
 
 def test_an_empty_bag_is_refused(tmp_path):
@@ -342,7 +332,8 @@ def test_a_missing_topic_is_named(tmp_path):
                        match=f'{bag}: topic /lbr/state/pose is missing; expected '
                              'geometry_msgs/msg/PoseStamped'):
         bag_reader.read_dataset(bag)
-    assert len(bag_reader.read_dataset(bag, pose_topic='/lbr/pose')) == 1
+    source = schema.BagSource(pose_topic='/lbr/pose')
+    assert len(bag_reader.read_dataset(bag, source=source)) == 1
 
 
 def test_a_wrong_message_type_is_named(tmp_path):
@@ -364,7 +355,7 @@ def test_a_pose_in_another_frame_is_named(tmp_path):
     bag = _one_off_bag(tmp_path / 'demo', frame_id='world')
     with pytest.raises(BagFormatError, match=f"{bag}: topic /lbr/state/pose.*'world'.*lbr_link_0"):
         bag_reader.read_dataset(bag)
-    assert len(bag_reader.read_dataset(bag, pose_frame=None)) == 1
+    assert len(bag_reader.read_dataset(bag, source=schema.BagSource(pose_frame=None))) == 1
 
 
 def test_no_samples_after_pairing_is_an_error(tmp_path):
@@ -450,3 +441,53 @@ def test_write_curated_refuses_existing_output_and_a_wrong_mask(tmp_path):
         bag_writer.write_curated(ds, np.ones(len(ds) - 1, bool), tmp_path / 'elsewhere')
     with pytest.raises(DataError, match='keep'):
         bag_writer.write_curated(ds, np.ones(len(ds)), tmp_path / 'elsewhere')
+
+
+# ------------------------------------------------------------------------------------------------
+# What rosbag2 writes: offered QoS profiles and the ROS distro
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_written_bags_carry_the_offered_qos_and_the_distro(tmp_path, storage):
+    latched = schema.qos_profile('reliable', 1, durability='transient_local')
+    bag = tmp_path / 'demo'
+    with bag_writer.DemoBagWriter(bag, storage, qos={'/gripper/closed': [latched]}) as writer:
+        writer.write_pose(T0, [0, 0, 0.5, 1, 0, 0, 0])
+        writer.write_command(T0, [0.1, 0, 0, 0, 0, 0])
+        writer.write_message('/gripper/closed', 'std_msgs/msg/Bool', T0,
+                             schema.typestore().types['std_msgs/msg/Bool'](data=True))
+    info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert info['ros_distro'] == schema.ROS_DISTRO == 'jazzy'
+    offered = {t['topic_metadata']['name']: t['topic_metadata']['offered_qos_profiles']
+               for t in info['topics_with_message_count']}
+    assert offered == {schema.COMMAND_TOPIC: schema.OFFERED_QOS[schema.COMMAND_TOPIC],
+                       schema.POSE_TOPIC: schema.OFFERED_QOS[schema.POSE_TOPIC],
+                       '/gripper/closed': [latched]}
+    assert offered[schema.COMMAND_TOPIC][0]['reliability'] == 'reliable'
+    assert offered[schema.POSE_TOPIC][0]['reliability'] == 'best_effort'
+    # Both readers still read it, and rosbags sees the profiles.
+    assert len(bag_reader.read_dataset(bag)) == 1
+    with AnyReader([bag], default_typestore=schema.typestore()) as reader:
+        qos = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}
+        assert qos['/gripper/closed'][0].durability.name == 'TRANSIENT_LOCAL'
+        assert qos[schema.COMMAND_TOPIC][0].depth == 1
+    if storage == 'mcap':
+        with open(bag / 'demo.mcap', 'rb') as stream:
+            records = {m.name: m.metadata for m in make_reader(stream).iter_metadata()}
+        assert 'ros_distro: jazzy' in records['rosbag2']['serialized_metadata']
+    with pytest.raises(BagFormatError, match='offered QoS profiles'):
+        bag_writer.DemoBagWriter(tmp_path / 'bad', qos={'/x': [{'depth': 1}]})
+
+
+def test_curated_copies_keep_the_qos_and_say_jazzy(tmp_path):
+    session = _session_for_curation(tmp_path)
+    ds = bag_reader.read_dataset(session)
+    out = bag_writer.write_curated(ds, np.ones(len(ds), bool), tmp_path / 'curated')
+    for source, copy in zip(bag_reader.find_bags(session), out):
+        before, after = (yaml.safe_load((b / 'metadata.yaml').read_text())[
+            'rosbag2_bagfile_information'] for b in (source, copy))
+        assert after['ros_distro'] == 'jazzy'
+        assert ([t['topic_metadata']['offered_qos_profiles']
+                 for t in before['topics_with_message_count']]
+                == [t['topic_metadata']['offered_qos_profiles']
+                    for t in after['topics_with_message_count']])

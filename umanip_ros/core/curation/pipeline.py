@@ -8,6 +8,7 @@ It reads its inputs and never writes next to them; everything goes under ``out_d
       policy/             BC policy trained on the curated data (config.json + weights.safetensors)
       policy_raw/         the same policy trained on all data, for comparison
       report.json         inputs, parameters, counts, clusters, removed samples per demonstration
+      keep_mask.csv       per sample: demonstration, bag, log time, kept (``data.keep_mask``)
       *.png               uncertainty, clusters, action densities, vector fields
 """
 
@@ -17,12 +18,14 @@ from pathlib import Path
 from umanip_ros.core.curation import plots, report
 from umanip_ros.core.curation.params import CurationParams
 from umanip_ros.core.curation.resolver import ConflictResolver
-from umanip_ros.core.data import bag_reader, bag_writer
-from umanip_ros.core.files import prepare_output, write_json
+from umanip_ros.core.data import bag_reader, bag_writer, keep_mask
+from umanip_ros.core.files import prepare_output, refuse_outside, write_json
 from umanip_ros.core.policy import BCPolicy
+from umanip_ros.core.robot import iiwa7
 
 
-def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True, scenario=None):
+def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True, scenario=None,
+           source=None, root=None):
     """Run the whole pipeline and return a summary dict (also saved in ``report.json``).
 
     Parameters
@@ -40,20 +43,29 @@ def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True,
         Also train the comparison policy on all data.
     scenario : Scenario, optional
         Drawn under the plots when the data come from a known scenario.
+    source : BagSource, optional
+        Where the bags hold the samples (default: the schema's topics, the iiwa 7's joint
+        states where a bag has no poses).
+    root : path, optional
+        The sandbox: every file read or written must resolve inside this folder.
     """
     params = (params or CurationParams()).validate()
+    source = source or iiwa7.bag_source()
     log = log or (lambda line: None)
     durations = {}
     t_all = time.monotonic()
 
     t = time.monotonic()
     paths = [paths] if isinstance(paths, (str, Path)) else list(paths)
-    bags = bag_reader.find_bags(paths)
+    bags = bag_reader.find_bags(paths, root)
     dataset = bag_reader.read_dataset(bags, state_names=tuple(params.state_names),
-                                      action_names=tuple(params.action_names))
+                                      action_names=tuple(params.action_names), source=source,
+                                      root=root)
     durations['read_s'] = time.monotonic() - t
     log(f'read {len(dataset)} samples in {dataset.n_episodes} demonstrations from '
         f'{len(bags)} bag(s)')
+    if root is not None:
+        refuse_outside(root, out_dir)
     out = prepare_output(out_dir, [*paths, *bags])
 
     t = time.monotonic()
@@ -69,7 +81,8 @@ def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True,
         f'of {len(keep)} samples')
 
     t = time.monotonic()
-    curated_bags = bag_writer.write_curated(dataset, keep, out / 'bags')
+    curated_bags = bag_writer.write_curated(dataset, keep, out / 'bags', source.command_topic,
+                                            root)
     durations['write_bags_s'] = time.monotonic() - t
 
     t = time.monotonic()
@@ -90,7 +103,9 @@ def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True,
     log('trained the policy on the curated data' + (' and on the raw data' if train_raw else ''))
 
     t = time.monotonic()
-    outputs = {'bags': [str(p) for p in curated_bags], 'policy': str(out / 'policy')}
+    outputs = {'bags': [str(p) for p in curated_bags], 'policy': str(out / 'policy'),
+               'keep_mask': str(keep_mask.write_keep_mask(out / keep_mask.KEEP_MASK, dataset,
+                                                          keep))}
     if train_raw:
         outputs['policy_raw'] = str(out / 'policy_raw')
     outputs['plots'] = [str(p) for p in plots.plot_all(out, dataset, resolver, policies,
@@ -99,6 +114,7 @@ def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True,
     durations['total_s'] = time.monotonic() - t_all
     summary = report.build_report([str(b) for b in bags], params, dataset, resolver,
                                   outputs, durations)
+    summary['source'] = source.topics()
     outputs['report'] = str(write_json(out / 'report.json', summary))
     return summary
 

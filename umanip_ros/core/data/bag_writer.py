@@ -2,7 +2,9 @@
 
 ``DemoBagWriter`` writes one demonstration incrementally (the recorder uses it while recording),
 ``write_demonstration`` writes a whole one from arrays, and ``write_curated`` copies bags
-leaving out the command messages of removed samples.  Every bad input raises
+leaving out the command messages of removed samples.  Every bag carries what rosbag2 writes:
+the QoS profiles its topics' publishers offered and the ROS distribution
+(``schema.ROS_DISTRO``), so ``ros2 bag play`` offers the same QoS again.  Every bad input raises
 :class:`BagFormatError` naming the file and the topic.
 """
 
@@ -14,18 +16,50 @@ import struct
 import threading
 
 import numpy as np
-from rosbags.highlevel import AnyReader
-from rosbags.rosbag2 import Writer, WriterError
+from rosbags.rosbag2 import Reader, Writer, WriterError
+from rosbags.rosbag2.metadata import parse_qos
 from rosbags.serde import SerdeError
 from rosbags.typesys import TypesysError
 
-from umanip_ros.core.data.bag_reader import bag_info, METADATA, READ_ERRORS
+from umanip_ros.core.data.bag_reader import (
+    checked_metadata, METADATA, one_line, READ_ERRORS, SINGLE_FILE_ENDINGS)
 from umanip_ros.core.data.schema import (
-    COMMAND_TOPIC, COMMAND_TYPE, CURATED_KEY, DEFAULT_STORAGE, POSE_FRAME, POSE_TOPIC, POSE_TYPE,
-    storage_plugin, STORAGES, typestore)
+    COMMAND_TOPIC, COMMAND_TYPE, CURATED_KEY, DEFAULT_STORAGE, OFFERED_QOS, POSE_FRAME,
+    POSE_TOPIC, POSE_TYPE, ROS_DISTRO, storage_plugin, STORAGE_SUFFIXES, STORAGES, typestore)
 from umanip_ros.core.errors import BagFormatError, DataError
 
 _LOG = logging.getLogger(__name__)
+
+# rosbags writes its own name where rosbag2 writes the ROS distribution.
+_ROSBAGS_DISTRO = 'ros_distro: rosbags'
+
+
+def _with_distro(text):
+    return text.replace(_ROSBAGS_DISTRO, f'ros_distro: {ROS_DISTRO}', 1)
+
+
+class _Rosbag2Writer(Writer):
+    """rosbags' writer, with the ROS distribution in ``metadata.yaml`` and in the copy of it
+    inside the storage file, as rosbag2 writes them."""
+
+    def close(self):
+        storage_close = self.storage.close
+        self.storage.close = lambda version, text: storage_close(version, _with_distro(text))
+        super().close()
+        tmp = self.metapath.with_suffix('.yaml.tmp')
+        tmp.write_text(_with_distro(self.metapath.read_text('utf8')), 'utf8')
+        tmp.replace(self.metapath)
+
+
+def offered_qos(profiles):
+    """rosbags QoS objects of profiles as ``metadata.yaml`` holds them (dicts, see
+    ``schema.qos_profile``); a :class:`BagFormatError` for one that is not."""
+    try:
+        return parse_qos(list(profiles))
+    except (KeyError, TypeError, AttributeError, ValueError) as err:
+        raise BagFormatError(f'offered QoS profiles: expected rosbag2 profiles (history, depth, '
+                             f'reliability, durability, deadline, ...), got {profiles!r} '
+                             f'({err!r})') from err
 
 
 def _vector(values, size, what):
@@ -66,10 +100,14 @@ class DemoBagWriter:
         ``'mcap'`` (default) or ``'sqlite3'``.
     command_topic, pose_topic : str
         Topic names of the commands and poses.
+    qos : dict, optional
+        Per topic, the QoS profiles its publishers offered (``schema.qos_profile`` dicts),
+        written into the bag's metadata; default: ``schema.OFFERED_QOS`` for the commands and
+        poses, none for other topics.
     """
 
     def __init__(self, path, storage=DEFAULT_STORAGE, command_topic=COMMAND_TOPIC,
-                 pose_topic=POSE_TOPIC):
+                 pose_topic=POSE_TOPIC, qos=None):
         self.path = Path(path)
         self.storage = storage
         plugin = storage_plugin(storage)
@@ -80,7 +118,10 @@ class DemoBagWriter:
         self._owner = threading.get_ident() if storage == 'sqlite3' else None
         self._connections = {}
         self._counts = Counter()
-        self._writer = Writer(self.path, version=9, storage_plugin=plugin)
+        defaults = {command_topic: OFFERED_QOS[COMMAND_TOPIC], pose_topic: OFFERED_QOS[POSE_TOPIC]}
+        self._qos = {topic: offered_qos(profiles)
+                     for topic, profiles in {**defaults, **(qos or {})}.items()}
+        self._writer = _Rosbag2Writer(self.path, version=9, storage_plugin=plugin)
         try:
             self._writer.open()
         except (WriterError, OSError) as err:
@@ -127,7 +168,8 @@ class DemoBagWriter:
                                      f'cannot write {msgtype} on it')
             return conn
         try:
-            conn = self._writer.add_connection(topic, msgtype, typestore=self._ts)
+            conn = self._writer.add_connection(topic, msgtype, typestore=self._ts,
+                                               offered_qos_profiles=self._qos.get(topic, ()))
         except (WriterError, TypesysError, KeyError) as err:
             raise BagFormatError(f'{self.path}: cannot add topic {topic} of type {msgtype} '
                                  f'({err}); expected a ROS 2 Jazzy message type') from err
@@ -256,31 +298,59 @@ def write_demonstration(path, stamps_ns, poses, commands, storage=DEFAULT_STORAG
 
 
 def _storage_of(path, info):
-    storage = str(info.get('storage_identifier', ''))
+    storage = (str(info.get('storage_identifier', '')) if info else
+               {suffix: name for name, suffix in STORAGE_SUFFIXES.items()}.get(path.suffix, ''))
     if storage not in STORAGES:
         raise BagFormatError(f'{path}: storage {storage!r} cannot be written; expected one of '
                              f'{sorted(STORAGES)}')
     return storage
 
 
+def bag_name(source):
+    """The name of a bag: its directory's, or a single storage file's without the suffix."""
+    name = Path(source).name
+    for suffix in SINGLE_FILE_ENDINGS:
+        if name.endswith(suffix):
+            return name[:-len(suffix)]
+    return name
+
+
+def _digest_of(conn):
+    """The RIHS01 hash of a type the bag defines but does not hash (a bag of an older distro, or
+    a single MCAP file: rosbags does not read its hashes), or None when it cannot be parsed."""
+    from rosbags.typesys import get_types_from_msg, get_typestore, Stores
+    store = get_typestore(Stores.ROS2_JAZZY)   # a fresh one: the bag's types stay out of ours
+    try:
+        store.register(get_types_from_msg(conn.msgdef.data, conn.msgtype))
+        return store.hash_rihs01(conn.msgtype)
+    except (TypesysError, KeyError, ValueError, TypeError):
+        return None
+
+
 def _copy_connection(writer, conn, ts):
+    """The copy of ``conn`` in ``writer``, or None when no definition of its type is known."""
     ext = conn.ext
     kwargs = {'serialization_format': ext.serialization_format,
               'offered_qos_profiles': ext.offered_qos_profiles}
-    if conn.msgdef.data and conn.digest:
-        return writer.add_connection(conn.topic, conn.msgtype, msgdef=conn.msgdef.data,
-                                     rihs01=conn.digest, **kwargs)
-    # Old bags carry no definitions; the Jazzy typestore supplies them.
-    return writer.add_connection(conn.topic, conn.msgtype, typestore=ts, **kwargs)
+    if conn.msgtype in ts.types and not conn.digest:
+        # Old bags carry no definitions or hashes; the Jazzy typestore supplies them.
+        return writer.add_connection(conn.topic, conn.msgtype, typestore=ts, **kwargs)
+    digest = conn.digest or (_digest_of(conn) if conn.msgdef.data else None)
+    if not digest:
+        return None
+    return writer.add_connection(conn.topic, conn.msgtype, msgdef=conn.msgdef.data,
+                                 rihs01=digest, **kwargs)
 
 
-def write_curated(dataset, keep, out_dir, command_topic=COMMAND_TOPIC):
+def write_curated(dataset, keep, out_dir, command_topic=COMMAND_TOPIC, root=None):
     """Copy the dataset's bags, keeping only the kept samples on the command topic.
 
-    For each source bag, ``out_dir/<bag directory name>`` is written in the source's storage
-    format with every message of every topic copied unchanged (raw bytes, log times, topics,
-    types, QoS), except the command messages that are not kept samples: removed samples and
-    idle commands are left out.  The copy is marked curated (``schema.CURATED_KEY``), so
+    For each source bag, ``out_dir/<bag name>`` is written in the source's storage format with
+    every message of every topic copied unchanged (raw bytes, log times, topics, types, QoS),
+    except the command messages that are not kept samples: removed samples and idle commands
+    are left out.  A topic whose type neither the bag nor ROS 2 Jazzy defines in a form rosbags
+    parses (a service event of a single MCAP file without ``metadata.yaml``) is left out with a
+    warning.  The copy is marked curated (``schema.CURATED_KEY``), so
     :func:`bag_reader.read_dataset` gives back exactly the kept samples.  The sources are only
     read.
 
@@ -294,6 +364,8 @@ def write_curated(dataset, keep, out_dir, command_topic=COMMAND_TOPIC):
         Folder for the curated bags (created if needed).
     command_topic : str
         The command topic the dataset was read from.
+    root : path, optional
+        Refuse a source file that resolves outside this folder.
 
     Returns
     -------
@@ -317,15 +389,16 @@ def write_curated(dataset, keep, out_dir, command_topic=COMMAND_TOPIC):
         raise BagFormatError('write_curated: every demonstration of the dataset must name its '
                              'source bag (read it with read_dataset)')
     out_dir = Path(out_dir)
-    targets = [out_dir / Path(s).name for s in sources]
+    targets = [out_dir / bag_name(s) for s in sources]
     names = Counter(t.name for t in targets)
     if any(n > 1 for n in names.values()):
         raise BagFormatError(f'{out_dir}: several source bags are named '
                              f'{[n for n, c in names.items() if c > 1]}; curate them into '
                              'separate folders')
     for source, target in zip(sources, targets):
-        if not (Path(source) / METADATA).is_file():
-            raise BagFormatError(f'{source}: not a bag directory; expected {METADATA} in it')
+        source = Path(source)
+        if not source.is_file() and not (source / METADATA).is_file():
+            raise BagFormatError(f'{source}: not a bag; expected {METADATA} in it')
         if target.exists():
             raise BagFormatError(f'{target}: exists already; refusing to overwrite a curated bag')
     sample_source = np.asarray(dataset.sources, dtype=object)[dataset.episodes] \
@@ -334,37 +407,43 @@ def write_curated(dataset, keep, out_dir, command_topic=COMMAND_TOPIC):
     for source, target in zip(sources, targets):
         kept = Counter(dataset.stamps_ns[keep & (sample_source == source)].tolist())
         n_kept = sum(kept.values())
-        _write_curated_bag(Path(source), target, kept, command_topic, ts)
+        _write_curated_bag(Path(source), target, kept, command_topic, ts, root)
         _LOG.info('%s: %d kept samples written to %s', source, n_kept, target)
     return [t.resolve() for t in targets]
 
 
-def _write_curated_bag(source, target, kept, command_topic, ts):
-    info = bag_info(source)
+def _write_curated_bag(source, target, kept, command_topic, ts, root):
+    info = checked_metadata(source, root)
     storage = _storage_of(source, info)
     custom = {str(k): str(v) for k, v in (info.get('custom_data') or {}).items()}
     custom[CURATED_KEY] = 'true'
     missing = Counter(kept)
-    writer = Writer(target, version=9, storage_plugin=storage_plugin(storage))
+    writer = _Rosbag2Writer(target, version=9, storage_plugin=storage_plugin(storage))
     try:
         writer.open()
     except (WriterError, OSError) as err:
         raise BagFormatError(f'{target}: cannot create the curated bag ({err})') from err
     try:
-        with AnyReader([source], default_typestore=ts) as reader:
+        with Reader(source) as reader:
             for key, value in custom.items():
                 writer.set_custom_data(key, value)
-            conns = {}
+            conns, left_out = {}, set()
             for conn in reader.connections:
-                key = (conn.topic, conn.msgtype, repr(conn.ext))
-                if key not in conns:
-                    conns[key] = _copy_connection(writer, conn, ts)
+                copy = _copy_connection(writer, conn, ts)
+                if copy is None:
+                    left_out.add(conn.topic)
+                conns[conn.id] = copy
+            for topic in sorted(left_out):
+                _LOG.warning('%s: topic %s left out of the curated copy: neither the bag nor '
+                             'ROS 2 Jazzy defines its type in a form rosbags can parse', source,
+                             topic)
             for conn, stamp, data in reader.messages():
                 if conn.topic == command_topic:
                     if not missing[stamp]:
                         continue
                     missing[stamp] -= 1
-                writer.write(conns[(conn.topic, conn.msgtype, repr(conn.ext))], stamp, data)
+                if conns[conn.id] is not None:
+                    writer.write(conns[conn.id], stamp, data)
             left = +missing
             if left:
                 raise BagFormatError(
@@ -377,7 +456,8 @@ def _write_curated_bag(source, target, kept, command_topic, ts):
         raise
     except (*READ_ERRORS, WriterError) as err:
         _discard(writer, target)
-        raise BagFormatError(f'{source}: cannot copy the bag to {target} ({err})') from err
+        raise BagFormatError(f'{source}: cannot copy the bag to {target} ({one_line(err)})') \
+            from err
 
 
 def _discard(writer, target):

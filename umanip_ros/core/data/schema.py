@@ -28,6 +28,7 @@ orientation of the paper's planar task.  It imports rosbags only when a bag is h
 that needs a topic name does not pay for it.
 """
 
+from dataclasses import dataclass
 import functools
 
 from umanip_ros.core.errors import ConfigError
@@ -43,6 +44,10 @@ CLOCK_TOPIC = '/clock'
 
 COMMAND_TYPE = 'geometry_msgs/msg/Twist'
 POSE_TYPE = 'geometry_msgs/msg/PoseStamped'
+JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
+#: What a command topic may hold: the FRI driver's Twist, or the space mouse's TwistStamped
+#: (``use_twist_stamped``), as recorded by ``ros2 bag record``.
+COMMAND_TYPES = (COMMAND_TYPE, 'geometry_msgs/msg/TwistStamped')
 
 # Frames: the arm's base and its end effector (the flange); poses are lbr_link_ee in lbr_link_0.
 BASE_FRAME = 'lbr_link_0'
@@ -67,6 +72,63 @@ STORAGE_SUFFIXES = {'mcap': '.mcap', 'sqlite3': '.db3'}
 DEFAULT_STORAGE = 'mcap'
 
 CURATED_KEY = 'umanip_ros.curated'
+
+#: The distribution written into a bag's metadata, as rosbag2 writes its ``ROS_DISTRO``.
+ROS_DISTRO = 'jazzy'
+
+
+def qos_profile(reliability, depth, durability='volatile', history='keep_last'):
+    """One offered QoS profile as rosbag2 (metadata version 9) writes it in ``metadata.yaml``.
+
+    Deadline, lifespan and liveliness lease are rclpy's defaults (infinite), liveliness automatic.
+    """
+    infinite = {'sec': 9223372036, 'nsec': 854775807}
+    return {'history': history, 'depth': int(depth), 'reliability': reliability,
+            'durability': durability, 'deadline': dict(infinite), 'lifespan': dict(infinite),
+            'liveliness': 'automatic', 'liveliness_lease_duration': dict(infinite),
+            'avoid_ros_namespace_conventions': False}
+
+
+#: The QoS our own publishers offer on the schema's topics (the relay's commands: reliable,
+#: depth 1, like the FRI driver's subscription; ``ee_pose``: rclpy's sensor-data profile).
+#: Written into bags recorded where no publisher could be asked (offline bags).
+OFFERED_QOS = {COMMAND_TOPIC: [qos_profile('reliable', 1)],
+               POSE_TOPIC: [qos_profile('best_effort', 5)]}
+
+
+@dataclass(frozen=True)
+class BagSource:
+    """Where the samples of a bag are: the topics, and how to get poses from joint states.
+
+    Attributes
+    ----------
+    command_topic : str
+        The action: ``COMMAND_TYPES`` messages.
+    pose_topic : str
+        The state: ``PoseStamped`` of ``EE_FRAME`` in ``pose_frame``.
+    joint_topic : str
+        ``JointState`` messages, read only when the bag has no ``pose_topic`` and
+        ``kinematics`` is given (a recording with only the driver and the space mouse running).
+    joint_names : tuple of str
+        The joints ``kinematics`` takes, in its order.
+    kinematics : callable or None
+        ``kinematics(q)``: joint positions (M, n) -> poses (M, 7) in ``POSE_FIELDS`` order, in
+        ``pose_frame``.
+    pose_frame : str or None
+        Expected ``header.frame_id`` of every pose; None accepts any.
+    """
+
+    command_topic: str = COMMAND_TOPIC
+    pose_topic: str = POSE_TOPIC
+    joint_topic: str = JOINT_STATE_TOPIC
+    joint_names: tuple = ()
+    kinematics: object = None
+    pose_frame: object = POSE_FRAME
+
+    def topics(self):
+        """The topic names, for a report."""
+        return {'command_topic': self.command_topic, 'pose_topic': self.pose_topic,
+                'joint_topic': self.joint_topic}
 
 
 @functools.cache

@@ -15,7 +15,8 @@ import math
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from umanip_ros.core.data.schema import TOOL_DOWN_QUAT
+from umanip_ros.core.data.schema import (
+    BagSource, COMMAND_TOPIC, JOINT_STATE_TOPIC, POSE_TOPIC, TOOL_DOWN_QUAT)
 from umanip_ros.core.errors import ConfigError, DataError
 from umanip_ros.core.paths import urdf_dir
 
@@ -189,6 +190,20 @@ def forward_kinematics(q):
     position, rotation = ee_transform(q)
     quat = Rotation.from_matrix(rotation.reshape(-1, 3, 3)).as_quat(canonical=True)
     return position, quat.reshape(rotation.shape[:-2] + (4,))
+
+
+def pose_fields(q):
+    """:func:`forward_kinematics` as rows of the bag schema's pose fields
+    ``x y z qx qy qz qw``: (..., 7)."""
+    position, quat = forward_kinematics(q)
+    return np.concatenate([position, quat], axis=-1)
+
+
+def bag_source(command_topic=COMMAND_TOPIC, pose_topic=POSE_TOPIC,
+               joint_topic=JOINT_STATE_TOPIC):
+    """Where a bag of this arm holds its samples; a bag without ``pose_topic`` gives the poses
+    from its joint states on ``joint_topic`` by :func:`forward_kinematics`."""
+    return BagSource(command_topic, pose_topic, joint_topic, JOINT_NAMES, pose_fields)
 
 
 def jacobian(q):

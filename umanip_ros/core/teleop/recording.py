@@ -5,10 +5,13 @@ A session is a folder ``<output_dir>/<session>/`` with one bag per demonstration
 ``<output_dir>/.recording/<session>/demo_NNN`` and moved into the session folder only once its bag
 is closed (``metadata.yaml`` written, files flushed to disk), so the session folder only ever holds
 complete, readable bags: a crash (``kill -9``, power loss) costs at most the demonstration in
-progress.  All disk work happens in one writer thread fed by a queue; the calls a node makes on
-its control path only append to that queue and never wait for the disk.  The space mouse's
-button gestures (``umanip_ros.core.teleop.spacenav.ButtonGestures``: start, stop, discard) map
-onto the session through :meth:`RecordingSession.apply`.
+progress.  That one is lost, not recoverable: rosbags' writer keeps a bag's messages in memory
+until 1 MiB has gathered (about a minute of a demonstration) and writes its index when it closes,
+so what a crash leaves in ``.recording/`` is an empty or truncated file, which the bag reader
+skips with a warning.  All disk work happens in one writer thread fed by a queue; the calls a
+node makes on its control path only append to that queue and never wait for the disk.  The
+space mouse's button gestures (``umanip_ros.core.teleop.spacenav.ButtonGestures``: start, stop,
+discard) map onto the session through :meth:`RecordingSession.apply`.
 """
 
 from concurrent.futures import Future
@@ -110,6 +113,10 @@ class RecordingSession:
     log : callable, optional
         ``log(level, line)`` with level ``'info'``, ``'warn'`` or ``'error'``; called from the
         caller's thread and from the writer thread.
+    offered_qos : callable, optional
+        ``offered_qos()``: per topic, the QoS profiles its publishers offer
+        (``schema.qos_profile`` dicts), asked as each bag is opened and written into it, as
+        rosbag2 does; topics it leaves out get ``schema.OFFERED_QOS``.
 
     Notes
     -----
@@ -119,8 +126,10 @@ class RecordingSession:
     a complete one and stops the writer thread; call it on shutdown.
     """
 
-    def __init__(self, output_dir, session=None, storage=DEFAULT_STORAGE, log=None):
+    def __init__(self, output_dir, session=None, storage=DEFAULT_STORAGE, log=None,
+                 offered_qos=None):
         self._log = log or (lambda level, line: None)
+        self._offered_qos = offered_qos or dict
         storage_plugin(storage)
         self.storage = storage
         name = default_session_name() if not session else str(session)
@@ -148,8 +157,9 @@ class RecordingSession:
             left = sorted(p.name for p in self.partial_dir.iterdir())
             if left:
                 self._log('warn', f'{self.partial_dir} holds unfinished recordings {left} of an '
-                                  'earlier run that did not shut down; recover them with '
-                                  '`ros2 bag reindex` or delete them')
+                                  'earlier run that did not shut down: those demonstrations are '
+                                  'lost (a bag reaches the disk when its demonstration stops); '
+                                  'curation skips them; delete them')
         self._lock = threading.Lock()
         self._demo = None
         self._deletable = None
@@ -301,7 +311,8 @@ class RecordingSession:
                         writer.write_message(POSE_TOPIC, POSE_TYPE, item[2], item[3])
                 elif kind == 'open':
                     demo.partial.parent.mkdir(parents=True, exist_ok=True)
-                    writers[demo.name] = DemoBagWriter(demo.partial, self.storage)
+                    writers[demo.name] = DemoBagWriter(demo.partial, self.storage,
+                                                       qos=self._offered_qos())
                 elif kind == 'close':
                     item[2].set_result(self._finish(demo, writers.pop(demo.name, None),
                                                     failed.pop(demo.name, None)))
