@@ -3,10 +3,13 @@
 import hashlib
 import json
 import py_compile
+import shutil
+import threading
 
 import pytest
 import yaml
 from rclpy.parameter import Parameter
+from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from umanip_ros.core import paths
@@ -17,6 +20,7 @@ from umanip_ros.core.policy import load_policy
 from umanip_ros.core.task.scenario import load_scenario
 from umanip_ros.core.teleop.teacher import generate_demonstrations
 from umanip_ros.nodes.curator import Curator
+from umanip_ros.nodes.progress import PROGRESS_QOS
 
 SMALL = {'uncertainty_steps': 200, 'policy_steps': 200}
 
@@ -31,6 +35,16 @@ def data_root(tmp_path_factory):
     broken.mkdir(parents=True)
     (broken / 'metadata.yaml').write_text('rosbag2_bagfile_information: {version: 9}\n')
     (broken / 'demo_000.mcap').write_bytes(b'\x89MCAP0\r\n' + b'\0' * 16)
+    # A bag folder inside the root whose storage file is a link to one outside it.
+    outside = tmp_path_factory.mktemp('outside')
+    write_demonstration_bags(generate_demonstrations(scenario, n=1, seed=4), scenario, outside)
+    real = next(outside.rglob('metadata.yaml')).parent
+    linked = root / 'linked' / real.name
+    linked.mkdir(parents=True)
+    shutil.copy(real / 'metadata.yaml', linked / 'metadata.yaml')
+    for file in real.glob('*.mcap'):
+        (linked / file.name).symlink_to(file)
+    (root / 'out_link').symlink_to(outside)
     return root
 
 
@@ -80,6 +94,15 @@ def test_bad_configuration_stops_the_node_at_start(ros_graph, tmp_path):
 
 def test_resolve_conflicts_end_to_end_and_busy_meanwhile(curator, data_root):
     graph, node, call, call_async = curator
+    progress, lock = [], threading.Lock()
+    watcher = graph.probe('watcher')
+
+    def on_progress(msg):
+        with lock:
+            progress.append(json.loads(msg.data))
+    watcher.create_subscription(String, '/curator/progress', on_progress, PROGRESS_QOS)
+    graph.wait_for(lambda: watcher.count_publishers('/curator/progress') > 0, 10.0,
+                   'the progress topic')
     before = _hashes(data_root / 'session_1')
     first = call_async()
     graph.wait_for(lambda: node.curating is not None, 10.0, 'the job to start')
@@ -103,6 +126,16 @@ def test_resolve_conflicts_end_to_end_and_busy_meanwhile(curator, data_root):
     assert load_policy(result['policy']).predict([0.7, 0.0]).shape == (2,)
     assert len(result['outputs']['bags']) == 6
     assert _hashes(data_root / 'session_1') == before     # the input is only read
+    # ~/progress told the phase, step and ETA while the blocking call ran.
+    graph.wait_for(lambda: progress and progress[-1]['phase'] == 'done', 10.0, 'done')
+    with lock:
+        seen = list(progress)
+    assert seen[0]['phase'] == 'started' and seen[0]['job'] == str(data_root / 'session_1')
+    training = [m for m in seen if m['steps']]
+    assert {m['phase'] for m in training} >= {'policy (curated)', 'policy (raw)'}
+    assert all(m['eta_s'] >= 0 and 0 < m['step'] <= m['steps'] for m in training)
+    assert any('conflict cluster' in m['message'] for m in seen)
+    assert [m['elapsed_s'] for m in seen] == sorted(m['elapsed_s'] for m in seen)
     # A second run goes to a new folder.
     again = json.loads(call().message)['output_dir']
     assert again != result['output_dir']
@@ -112,7 +145,9 @@ def test_resolve_conflicts_end_to_end_and_busy_meanwhile(curator, data_root):
     ('bag_path', 'nope', 'does not exist'),
     ('bag_path', '/etc', 'outside data_root'),
     ('bag_path', 'escape', 'outside data_root'),        # a symlink out of the root
-    ('bag_path', 'broken', 'cannot read the bag'),     # a damaged bag
+    ('bag_path', 'linked', 'outside data_root'),        # a bag whose .mcap links out
+    ('output_dir', 'out_link', 'outside data_root'),    # an output folder that links out
+    ('bag_path', 'broken', 'expected a storage name'),  # a damaged bag
     ('bag_path', '', 'empty'),
     ('output_dir', '/tmp', 'outside data_root'),
     ('tau', -1.0, 'tau'),

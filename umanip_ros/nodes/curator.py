@@ -8,8 +8,9 @@ A call of ``/curator/resolve_conflicts`` (std_srvs/Trigger) curates the bag or s
 and a JSON summary (:func:`umanip_ros.core.curation.report.reply_summary`), or the reason of the
 failure.  Every path must lie inside ``data_root`` (:func:`umanip_ros.core.files.inside_root`).
 The job runs in the service's thread of a reentrant group under a multi-threaded executor, so the
-node keeps answering meanwhile; a call while a job runs gets ``busy ...`` at once.  Details:
-``docs/nodes_io.md``.
+node keeps answering meanwhile; a call while a job runs gets ``busy ...`` at once.  While it runs,
+``~/progress`` tells its phase, step and ETA (:mod:`umanip_ros.nodes.progress`).  Every file the
+job reads or writes is resolved and refused outside ``data_root``.  Details: ``docs/nodes_io.md``.
 """
 
 import json
@@ -29,6 +30,7 @@ from umanip_ros.core.curation.pipeline import curate
 from umanip_ros.core.errors import ConfigError, UmanipError
 from umanip_ros.core.files import inside_root, new_folder
 from umanip_ros.nodes.executor import MultiThreadedExecutor
+from umanip_ros.nodes.progress import ProgressTopic
 from umanip_ros.nodes.run import declare_parameters, run_node
 
 NODE_NAME = 'curator'
@@ -56,6 +58,7 @@ class Curator(Node):
         self._curate = curate
         self._lock = threading.Lock()
         self._job = None
+        self.progress = ProgressTopic(self)
         self.create_service(Trigger, '~/resolve_conflicts', self._on_resolve_conflicts,
                             callback_group=ReentrantCallbackGroup())
         self.get_logger().info(f'ready: ~/resolve_conflicts curates bag_path inside '
@@ -95,6 +98,7 @@ class Curator(Node):
             except UmanipError as err:
                 return self._answer(response, None, str(err))
             self._job = bag
+        self.progress.start(bag)
         try:
             summary, error = self._run(bag, out, params), None
         except UmanipError as err:
@@ -107,17 +111,15 @@ class Curator(Node):
         finally:
             with self._lock:
                 self._job = None
+        self.progress.finish(error)
         return self._answer(response, summary, error)
 
     def _run(self, bag, out, params):
         logger = self.get_logger()
         logger.info(f'curating {bag} into {out} (tau {params.tau:g}, m {params.m:g}, '
                     f'r {params.r:g}, bandwidth {params.bandwidth:g}, {params.variant})')
-
-        def progress(label, step, steps, loss, eta_s):
-            logger.info(f'{label}: step {step}/{steps}, loss {loss:.4f}, {eta_s:.0f} s left')
-
-        summary = self._curate([bag], out, params, progress=progress, log=logger.info)
+        summary = self._curate([bag], out, params, progress=self.progress.progress,
+                               log=self.progress.log, root=self.data_root)
         logger.info(f'curated {bag} into {out}')
         return report.reply_summary(summary, bag, out)
 
