@@ -12,7 +12,7 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3)
 # DDS discovery stays on this machine; conftest.py picks a per-run ROS_DOMAIN_ID.
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
-.PHONY: setup test demo bench lint clean distclean
+.PHONY: setup test demo bench lint lerobot-venv clean distclean
 
 setup: $(STAMP)
 
@@ -41,6 +41,11 @@ demo: setup
 
 bench: setup
 	$(BIN)/python scripts/benchmark.py
+
+# The Python 3.12 venv with lerobot 0.7.1 that checks LeRobot exports (scripts/check_lerobot.py;
+# the test suite creates it too when a Python 3.12 is found): minutes and ~5.5 GB, once.
+lerobot-venv: setup
+	$(BIN)/python scripts/check_lerobot.py --build-only
 
 lint: setup
 	$(BIN)/python -m flake8 setup.py umanip_ros test $(wildcard scripts)

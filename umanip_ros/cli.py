@@ -12,7 +12,8 @@ from pathlib import Path
 
 from umanip_ros.core.curation.params import (
     CurationParams, DEFAULTS, DESCRIPTIONS, VARIANTS)
-from umanip_ros.core.data.schema import COMMAND_TOPIC, JOINT_STATE_TOPIC, POSE_TOPIC
+from umanip_ros.core.data.schema import (
+    COMMAND_TOPIC, DEFAULT_ACTION, DEFAULT_STATE, JOINT_STATE_TOPIC, POSE_TOPIC)
 from umanip_ros.core.errors import UmanipError
 from umanip_ros.core.files import prepare_output, write_json
 
@@ -74,6 +75,15 @@ def cmd_curate(args):
     log(f'{c["conflict_clusters"]} conflict cluster(s), removed {c["removed"]} of '
         f'{c["samples"]} samples in {summary["durations"]["total_s"]:.1f} s')
     log(f'report: {Path(args.out) / "report.json"}')
+    return 0
+
+
+def cmd_export(args):
+    from umanip_ros.core.curation.export import export
+    state = args.state.split(',') if args.state else DEFAULT_STATE
+    action = args.action.split(',') if args.action else DEFAULT_ACTION
+    export(args.src, args.out, args.format, args.fps, args.episodes, args.task, state, action,
+           _source(args), log=log)
     return 0
 
 
@@ -181,6 +191,23 @@ def build_parser():
     curation_options(p)
     topic_options(p)
     p.set_defaults(func=cmd_curate)
+
+    from umanip_ros.core.curation import export as ex
+    p = sub.add_parser('export', help='write curated data for LeRobot or robomimic')
+    p.add_argument('src', metavar='SRC', help='a curation output folder, or bags')
+    p.add_argument('--format', choices=ex.FORMATS, required=True)
+    p.add_argument('--out', required=True, help='new or empty output folder')
+    p.add_argument('--fps', type=int, default=ex.DEFAULT_FPS,
+                   help=f'frames per second (default {ex.DEFAULT_FPS})')
+    p.add_argument('--episodes', choices=ex.LEROBOT_EPISODES, default='kept',
+                   help='LeRobot: kept: every run of kept frames is an episode (default); '
+                        'whole: whole demonstrations with a boolean keep feature')
+    p.add_argument('--task', default=ex.DEFAULT_TASK, help='LeRobot task of every episode')
+    for option, name in (('--state', 'state_names'), ('--action', 'action_names')):
+        p.add_argument(option, help=f'{DESCRIPTIONS[name]} of bags, comma separated (default '
+                                    f'{_default(name)}; a curation output uses its own)')
+    topic_options(p)
+    p.set_defaults(func=cmd_export)
 
     p = sub.add_parser('generate', help="record a scenario's scripted teacher into bags")
     p.add_argument('scenario', help='scenario name or YAML file')

@@ -491,3 +491,15 @@ def test_curated_copies_keep_the_qos_and_say_jazzy(tmp_path):
                  for t in before['topics_with_message_count']]
                 == [t['topic_metadata']['offered_qos_profiles']
                     for t in after['topics_with_message_count']])
+
+
+def test_a_curated_bag_whose_demonstration_was_removed_whole_still_reads(tmp_path):
+    session = tmp_path / 'session'
+    _straight_demo(session / 'demo_000')
+    _straight_demo(session / 'demo_001', offset=1.0)
+    ds = bag_reader.read_dataset(session)
+    keep = ds.episodes == 1
+    bag_writer.write_curated(ds, keep, tmp_path / 'curated')
+    again = bag_reader.read_dataset(tmp_path / 'curated')
+    assert len(again) == int(keep.sum()) and again.n_episodes == 1
+    assert len(bag_reader.read_bag(tmp_path / 'curated' / 'demo_000').commands) == 0

@@ -291,8 +291,9 @@ class BagStreams:
     curated: bool
 
 
-def _selected(reader, path, source):
-    """``{'command'|'pose'|'joints': (topic, [connections])}`` of the streams to decode."""
+def _selected(reader, path, source, curated):
+    """``{'command'|'pose'|'joints': (topic, [connections])}`` of the streams to decode (a
+    curated bag's commands may be none: its whole demonstration was removed)."""
     conns = reader.connections
     topics = sorted({c.topic for c in conns})
     by_topic = {t: [c for c in conns if c.topic == t] for t in topics}
@@ -320,7 +321,7 @@ def _selected(reader, path, source):
             if conn.digest and conn.digest != ts.hash_rihs01(conn.msgtype):
                 raise BagFormatError(f'{path}: topic {topic}: the {conn.msgtype} definition in '
                                      f'the bag (hash {conn.digest}) is not the ROS 2 Jazzy one')
-        if not sum(c.msgcount for c in by_topic[topic]):
+        if not sum(c.msgcount for c in by_topic[topic]) and not (curated and kind == 'command'):
             raise BagFormatError(f'{path}: topic {topic} has no messages; expected {expected} '
                                  'messages on it')
         selected[kind] = (topic, by_topic[topic])
@@ -431,12 +432,13 @@ def read_bag(path, source=None, root=None):
         raise BagFormatError(f'{path}: not a bag directory; expected {METADATA} in it (a folder '
                              'of bags or storage files is read with read_dataset)')
     info = checked_metadata(path, root)
+    curated = str((info.get('custom_data') or {}).get(CURATED_KEY, '')).lower() == 'true'
     try:
         with Reader(path) as reader:
             if reader.message_count == 0:
                 raise BagFormatError(f'{path}: the bag is empty; expected commands on '
                                      f'{source.command_topic} and poses on {source.pose_topic}')
-            selected = _selected(reader, path, source)
+            selected = _selected(reader, path, source, curated)
             decoder = _Decoder(path, source, selected)
             for conn, stamp, data in reader.messages(
                     [c for _, conns in selected.values() for c in conns]):
@@ -449,7 +451,7 @@ def read_bag(path, source=None, root=None):
         if kind not in selected:
             continue
         topic = selected[kind][0]
-        if not decoder.stamps[kind]:
+        if not decoder.stamps[kind] and not (curated and kind == 'command'):
             raise BagFormatError(f'{path}: topic {topic} has no messages')
         stamps, values = decoder.arrays(kind, len(fields))
         _check_finite(path, topic, stamps, values, fields)
@@ -459,7 +461,6 @@ def read_bag(path, source=None, root=None):
     (cmd_t, cmd), (pose_t, pose) = streams['command'], streams['pose']
     storage = (str(info.get('storage_identifier', '')) if info
                else _STORAGE_OF_SUFFIX[path.suffix])
-    curated = str((info.get('custom_data') or {}).get(CURATED_KEY, '')).lower() == 'true'
     return BagStreams(path, cmd_t, cmd, pose_t, pose, storage, curated)
 
 

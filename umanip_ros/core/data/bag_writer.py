@@ -21,10 +21,9 @@ from rosbags.rosbag2.metadata import parse_qos
 from rosbags.serde import SerdeError
 from rosbags.typesys import TypesysError
 
-from umanip_ros.core.data.bag_reader import (
-    checked_metadata, METADATA, one_line, READ_ERRORS, SINGLE_FILE_ENDINGS)
+from umanip_ros.core.data.bag_reader import checked_metadata, METADATA, one_line, READ_ERRORS
 from umanip_ros.core.data.schema import (
-    COMMAND_TOPIC, COMMAND_TYPE, CURATED_KEY, DEFAULT_STORAGE, OFFERED_QOS, POSE_FRAME,
+    bag_name, COMMAND_TOPIC, COMMAND_TYPE, CURATED_KEY, DEFAULT_STORAGE, OFFERED_QOS, POSE_FRAME,
     POSE_TOPIC, POSE_TYPE, ROS_DISTRO, storage_plugin, STORAGE_SUFFIXES, STORAGES, typestore)
 from umanip_ros.core.errors import BagFormatError, DataError
 
@@ -304,15 +303,6 @@ def _storage_of(path, info):
         raise BagFormatError(f'{path}: storage {storage!r} cannot be written; expected one of '
                              f'{sorted(STORAGES)}')
     return storage
-
-
-def bag_name(source):
-    """The name of a bag: its directory's, or a single storage file's without the suffix."""
-    name = Path(source).name
-    for suffix in SINGLE_FILE_ENDINGS:
-        if name.endswith(suffix):
-            return name[:-len(suffix)]
-    return name
 
 
 def _digest_of(conn):

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from umanip_ros.core.data.bag_writer import bag_name
+from umanip_ros.core.data.schema import bag_name
 from umanip_ros.core.errors import DataError
 
 KEEP_MASK = 'keep_mask.csv'

@@ -30,6 +30,7 @@ that needs a topic name does not pay for it.
 
 from dataclasses import dataclass
 import functools
+from pathlib import PurePath
 
 from umanip_ros.core.errors import ConfigError
 
@@ -136,6 +137,15 @@ def typestore():
     """The ROS 2 Jazzy typestore, built once (building it takes a noticeable moment)."""
     from rosbags.typesys import Stores, get_typestore
     return get_typestore(Stores.ROS2_JAZZY)
+
+
+def bag_name(bag):
+    """The name of a bag: its directory's, or a single storage file's without the suffix."""
+    name = PurePath(bag).name
+    for suffix in STORAGE_SUFFIXES.values():
+        if name.endswith(suffix):
+            return name[:-len(suffix)]
+    return name
 
 
 def storage_plugin(storage):
