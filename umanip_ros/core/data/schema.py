@@ -20,7 +20,10 @@ and trailing runs of all-zero commands of a demonstration (the teacher had not s
 let go) are not samples.  A curated bag (written by ``bag_writer.write_curated``) is marked in its
 ``metadata.yaml`` custom data with ``CURATED_KEY``; its command topic holds exactly the kept
 samples, so no command of it is dropped as idle.  Storage: MCAP by default, sqlite3 read and
-written too.
+written too.  Recordings of other origins read as well: commands may be ``TwistStamped``
+(``COMMAND_TYPES``), any topic names can be given (:class:`BagSource`), and a bag without poses
+gives them from its joint states when the source carries the arm's kinematics.  Bags written
+here carry each topic's offered QoS (``qos_profile``, ``OFFERED_QOS``) and ``ROS_DISTRO``.
 
 This module is also the one home of the names the whole package shares with the robot's driver
 and the space mouse's: topics, frames, the default state and action fields, and the tool-down

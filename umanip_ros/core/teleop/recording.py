@@ -5,10 +5,10 @@ A session is a folder ``<output_dir>/<session>/`` with one bag per demonstration
 ``<output_dir>/.recording/<session>/demo_NNN`` and moved into the session folder only once its bag
 is closed (``metadata.yaml`` written, files flushed to disk), so the session folder only ever holds
 complete, readable bags: a crash (``kill -9``, power loss) costs at most the demonstration in
-progress.  That one is lost, not recoverable: rosbags' writer keeps a bag's messages in memory
-until 1 MiB has gathered (about a minute of a demonstration) and writes its index when it closes,
-so what a crash leaves in ``.recording/`` is an empty or truncated file, which the bag reader
-skips with a warning.  All disk work happens in one writer thread fed by a queue; the calls a
+progress.  That one is lost: rosbags' writer keeps a bag's messages in memory until 1 MiB has
+gathered (about a minute of a demonstration) and writes its index when it closes, so what a crash
+leaves in ``.recording/`` is an empty or truncated file, which the bag reader skips with a
+warning.  All disk work happens in one writer thread fed by a queue; the calls a
 node makes on its control path only append to that queue and never wait for the disk.  The
 space mouse's button gestures (``umanip_ros.core.teleop.spacenav.ButtonGestures``: start, stop,
 discard) map onto the session through :meth:`RecordingSession.apply`.
