@@ -10,7 +10,6 @@ time) or with ``report.json`` (by demonstration)::
 ``bag`` is the bag's name (its folder under ``bags/`` of the curation); ``kept`` is 1 or 0.
 """
 
-import csv
 from pathlib import Path
 
 import numpy as np
@@ -48,22 +47,23 @@ def read_keep_mask(path):
     """
     path = Path(path)
     try:
-        with open(path, encoding='utf8', newline='') as stream:
-            rows = csv.reader(stream)
-            header = tuple(next(rows, ()))
-            if header != COLUMNS:
-                raise DataError(f'{path}: expected the columns {",".join(COLUMNS)}, got '
-                                f'{",".join(header)!r}')
-            table = list(rows)
-            if any(len(row) != len(COLUMNS) for row in table):
-                raise DataError(f'{path}: a row does not have the {len(COLUMNS)} columns')
-            demos, bags, stamps, kept = zip(*table) if table else ((),) * 4
-    except (OSError, UnicodeDecodeError, csv.Error) as err:
+        with open(path, encoding='utf8') as stream:
+            header = stream.readline().strip()
+            empty = not stream.readline()
+        if header != ','.join(COLUMNS):
+            raise DataError(f'{path}: expected the columns {",".join(COLUMNS)}, got {header!r}')
+        if empty:
+            numbers, bags = np.zeros((0, 3), dtype=np.int64), []
+        else:
+            # numpy's C parser: a million rows in well under a second.
+            numbers = np.loadtxt(path, delimiter=',', skiprows=1, usecols=(0, 2, 3),
+                                 dtype=np.int64, ndmin=2)
+            bags = np.loadtxt(path, delimiter=',', skiprows=1, usecols=(1,), dtype=str,
+                              ndmin=1).tolist()
+    except (OSError, UnicodeDecodeError) as err:
         raise DataError(f'{path}: cannot read the keep mask ({err})') from err
-    try:
-        return {'demonstration': np.asarray(demos, dtype=np.int64), 'bag': list(bags),
-                'stamp_ns': np.asarray(stamps, dtype=np.int64),
-                'kept': np.asarray(kept, dtype=np.int64) == 1}
     except ValueError as err:
-        raise DataError(f'{path}: expected integers in demonstration, stamp_ns and kept '
-                        f'({err})') from err
+        raise DataError(f'{path}: expected rows of {",".join(COLUMNS)} with integers in '
+                        f'demonstration, stamp_ns and kept ({err})') from err
+    return {'demonstration': numbers[:, 0], 'bag': bags, 'stamp_ns': numbers[:, 1],
+            'kept': numbers[:, 2] == 1}
