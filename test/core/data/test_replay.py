@@ -1,5 +1,7 @@
 """Reading a bag back for replay: order, raw bytes, topic selection, timing, rate and loop."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -82,3 +84,14 @@ def test_bad_rate_and_bad_bags_are_refused_by_name(bag, tmp_path):
     (broken / 'broken.mcap').write_bytes(b'\x89MCAP0\r\n' + b'\0' * 10)
     with pytest.raises(BagFormatError, match='metadata.yaml'):
         BagPlayback(broken)
+
+
+def test_a_rosbag2_recording_of_unknown_types_plays_byte_for_byte():
+    bag = Path(__file__).resolve().parents[2] / 'data' / 'rosbag2' / \
+        'bag_with_topics_and_service_events'
+    playback = BagPlayback(bag)
+    messages = list(playback.messages())
+    assert len(messages) == playback.message_count == 10
+    assert playback.topics['/test_service1/_service_event'] == 'test_msgs/srv/BasicTypes_Event'
+    assert '/test_topic1' in playback.foreign          # not a ROS 2 Jazzy type
+    assert [m.t_ns for m in messages] == sorted(m.t_ns for m in messages)

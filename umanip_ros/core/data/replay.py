@@ -1,20 +1,21 @@
 """Playing a recorded bag back: its messages in time order, with their original timing.
 
 ``ros2 bag play`` is not available without a ROS install, so the replay node uses this module.
-:class:`BagPlayback` reads one bag with rosbags (MCAP or sqlite3) and yields the messages of the
-selected topics in log-time order as raw CDR bytes, exactly as they were recorded, so any message
-type can be sent on unchanged.  :class:`Playback` turns the log times into send times relative
-to the start of the playback: message ``i`` is due ``(t_i - t_0) / rate`` seconds after the
-first.  With ``loop``, pass ``k`` is shifted by ``k`` times the loop period, which is the bag's
-span plus one mean message interval (divided by ``rate``), so a steady stream stays steady across
-the seam; a bag of a single message repeats once a second (divided by ``rate``).
+:class:`BagPlayback` reads one bag with rosbags (MCAP or sqlite3, a bag folder or a single
+storage file) and yields the messages of the selected topics in log-time order as raw CDR bytes,
+exactly as they were recorded, so any message type can be sent on unchanged (nothing is decoded:
+types this package does not know play too).  :class:`Playback` turns the log times into send
+times relative to the start of the playback: message ``i`` is due ``(t_i - t_0) / rate`` seconds
+after the first.  With ``loop``, pass ``k`` is shifted by ``k`` times the loop period, which is
+the bag's span plus one mean message interval (divided by ``rate``), so a steady stream stays
+steady across the seam; a bag of a single message repeats once a second (divided by ``rate``).
 :class:`umanip_ros.core.pacing.Pacer` turns the due times into waits.  Nothing here knows about
 ROS: the node publishes.
 """
 
 from dataclasses import dataclass
 
-from rosbags.highlevel import AnyReader
+from rosbags.rosbag2 import Reader
 
 from umanip_ros.core import checks
 from umanip_ros.core.data import bag_reader
@@ -72,11 +73,12 @@ class BagPlayback:
         self.path = bags[0]
         wanted = list(dict.fromkeys(topics or ()))
         ts = typestore()
+        bag_reader.checked_metadata(self.path)
         try:
-            with AnyReader([self.path], default_typestore=ts) as reader:
+            with Reader(self.path) as reader:
                 connections = list(reader.connections)
         except bag_reader.READ_ERRORS as err:
-            raise BagFormatError(f'{self.path}: cannot read the bag ({err})') from err
+            raise bag_reader.read_error(self.path, err) from err
         available = sorted({c.topic for c in connections})
         missing = [t for t in wanted if t not in available]
         if missing:
@@ -105,12 +107,12 @@ class BagPlayback:
     def messages(self):
         """Yield every selected :class:`Message` in log-time order (the bag is read lazily)."""
         try:
-            with AnyReader([self.path], default_typestore=typestore()) as reader:
+            with Reader(self.path) as reader:
                 conns = [c for c in reader.connections if c.topic in self._topic_set]
                 for conn, t_ns, data in reader.messages(connections=conns):
                     yield Message(int(t_ns), conn.topic, conn.msgtype, bytes(data))
         except bag_reader.READ_ERRORS as err:
-            raise BagFormatError(f'{self.path}: cannot read the bag ({err})') from err
+            raise bag_reader.read_error(self.path, err) from err
 
     def _first_and_last(self):
         first = last = None
