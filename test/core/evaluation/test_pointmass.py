@@ -1,5 +1,6 @@
 """The point-mass evaluator: collisions, timeouts, stalls and successes on known policies."""
 
+import hashlib
 import json
 from dataclasses import replace
 from pathlib import Path
@@ -131,3 +132,17 @@ def test_bad_policies_are_reported():
         evaluate(lambda xy: np.full_like(xy, np.nan), sc, n_trials=4)
     with pytest.raises(DataError, match='starts'):
         evaluate(lambda xy: xy, sc, starts=np.zeros((3, 3)))
+
+
+def test_planar_rollouts_are_pinned(teacher_policy):
+    # Noisy teachers as the policy: the planar evaluator's paths, bit for bit as they were
+    # before scenarios could be 3-D.
+    sc = scenario('one_obstacle')
+    res = evaluate(teacher_policy(sc, 20, noise=0.15, seed=5), sc)
+    assert res.successes == 20
+    np.testing.assert_allclose(res.durations_s[:4], [8.97, 8.12, 7.99, 8.36], atol=1e-9)
+    digest = hashlib.sha256()
+    for p in res.paths:
+        digest.update(p.tobytes())
+    assert digest.hexdigest() == \
+        '7e15516faf7d2a295d90cb26a83a77787de3a9b57631deffea6ec357acfeb568'

@@ -1,5 +1,6 @@
 """The scripted teacher: seeded, inconsistent on purpose, and always safe and successful."""
 
+import hashlib
 from collections import Counter
 from dataclasses import replace
 from pathlib import Path
@@ -200,3 +201,26 @@ def test_teacher_policy_keeps_one_teacher_per_row(teacher_policy):
     xy = np.stack([sc.start_center_m, sc.start_center_m + [0.0, 0.01]])
     v = policy(xy)
     assert v.shape == (2, 2) and (v[:, 1] < 0).all()
+
+
+def test_planar_demonstrations_are_pinned():
+    # The data sets of the planar scenarios, bit for bit as they were before scenarios could be
+    # 3-D: the benchmarks' numbers over teacher seeds stay comparable across that change.
+    sc = load_scenario('one_obstacle')
+    demos = generate_demonstrations(sc, seed=0)
+    data = to_dataset(demos)
+    digest = hashlib.sha256()
+    for a in (data.states, data.actions, data.episodes, data.stamps_ns):
+        digest.update(np.ascontiguousarray(a).tobytes())
+    assert [len(d) for d in demos] == [763, 875, 810, 842, 809, 860, 770, 880, 844, 799]
+    assert [d.route for d in demos] == ['left', 'right', 'left', 'left', 'left', 'right',
+                                        'right', 'right', 'left', 'right']
+    # A few values first, so that a failure on another platform's libm shows how far off it is.
+    np.testing.assert_allclose(demos[0].start, [0.6582128212105824, 0.0042161529805826775],
+                               rtol=1e-12)
+    np.testing.assert_allclose(demos[3].positions[-1], [0.33528630001475207,
+                                                        0.012688103796892803], rtol=1e-12)
+    np.testing.assert_allclose(demos[7].velocities[100], [-0.041162193771428594,
+                                                          -0.01828776181469062], rtol=1e-12)
+    assert digest.hexdigest() == \
+        'e676fd3e5d00c06cdd16bbf8ab0d5b05e44b7451c8014f99ea6be98bd044864a'
