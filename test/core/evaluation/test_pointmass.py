@@ -146,3 +146,67 @@ def test_planar_rollouts_are_pinned(teacher_policy):
         digest.update(p.tobytes())
     assert digest.hexdigest() == \
         '7e15516faf7d2a295d90cb26a83a77787de3a9b57631deffea6ec357acfeb568'
+
+
+# --------------------------------------------------------------------------- 3-D
+
+def fly_over(sc, speed=0.05, altitude=0.07):
+    """Straight up to ``altitude`` (m) above the plane, across at that height until past the
+    box, then straight at the goal."""
+    box = sc.obstacles[0]
+    past = sc.to_plane(box.center - box.half_extent)[0] - 2 * sc.evaluation.clearance
+    cruise = sc.height + altitude
+
+    def policy(p):
+        v = np.zeros_like(p)
+        climbing = (p[:, 0] > past) & (p[:, 2] < cruise - 1e-3)
+        crossing = (p[:, 0] > past) & ~climbing
+        v[climbing, 2] = speed
+        v[crossing, 0] = -speed
+        rest = ~(climbing | crossing)
+        d = sc.goal_center_m - p[rest]
+        v[rest] = speed * d / np.linalg.norm(d, axis=1, keepdims=True)
+        return v
+    return policy
+
+
+def test_3d_flying_up_and_over_succeeds():
+    sc = scenario('over_or_around')
+    res = evaluate(fly_over(sc), sc)
+    check_counts(res)
+    assert res.successes == res.trials == 20
+    assert res.starts.shape == (20, 3) and sc.in_start(res.starts).all()
+    top = sc.height + sc.obstacles[0].height * sc.plane.scale
+    for p in res.paths:
+        assert p.shape[1] == 3 and sc.in_goal(p[-1]) and not sc.collides(p).any()
+        assert p[:, 2].max() > top + sc.evaluation.clearance
+
+
+def test_3d_straight_into_the_box_collides():
+    sc = scenario('over_or_around')
+    res = evaluate(straight_at_goal(sc), sc)      # at the plane's height, under the box's top
+    check_counts(res)
+    assert res.collisions == res.trials == 20
+    for p in res.paths:
+        hit = sc.collides(p)
+        assert hit[-1] and not hit[:-1].any()
+        np.testing.assert_allclose(p[:, 2], sc.height)
+    # Flying too low (the top is 0.04 m up, the clearance 0.015 m) hits it too.
+    low = evaluate(fly_over(sc, altitude=0.05), sc, n_trials=3)
+    assert low.collisions == 3
+
+
+@pytest.mark.parametrize('route', ['over', 'around'])
+def test_3d_oracle_teacher_succeeds_on_each_route(route, teacher_policy):
+    sc = scenario('over_or_around')
+    res = evaluate(teacher_policy(sc, 5, route=route), sc, n_trials=5)
+    assert res.successes == 5
+
+
+def test_3d_wants_3d_starts_and_commands():
+    sc = scenario('over_or_around', timeout_s=1.0)
+    with pytest.raises(DataError, match=r"starts must be an \(N, 3\) array of metres for the "
+                                        r"3-D scenario 'over_or_around', got \(2, 2\)"):
+        evaluate(lambda p: p, sc, starts=np.zeros((2, 2)))
+    with pytest.raises(DataError, match=r'expected \(4, 3\) velocities'):
+        evaluate(lambda p: p[:, :2], sc, n_trials=4)

@@ -214,15 +214,17 @@ def test_reach_is_an_annulus_set_by_the_elbow_limit():
 
 def _visited_area(scenario):
     """A grid (in metres) over the bounding box of the start region, the goal region and the
-    routes' waypoints: where demonstrations, resets and evaluations take the end effector."""
+    routes' waypoints: where demonstrations, resets and evaluations take the end effector.  In
+    a 3-D scenario the box has a height too (the goal's ball reaches below the plane)."""
     pts = [scenario.start.center - scenario.start.half_extent,
            scenario.start.center + scenario.start.half_extent,
            scenario.goal.center - scenario.goal.radius,
            scenario.goal.center + scenario.goal.radius]
     pts += [w for r in scenario.routes for w in r.waypoints]
     lo, hi = np.min(pts, axis=0), np.max(pts, axis=0)
-    u, v = np.meshgrid(np.linspace(lo[0], hi[0], 12), np.linspace(lo[1], hi[1], 12))
-    return scenario.to_plane3(np.stack([u.ravel(), v.ravel()], -1))
+    axes = [np.linspace(a, b, n) for a, b, n in zip(lo, hi, (12, 12, 5))]
+    grid = np.meshgrid(*axes)
+    return scenario.to_plane3(np.stack([g.ravel() for g in grid], -1))
 
 
 @pytest.mark.parametrize('name', list_scenarios())

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from umanip_ros.core.errors import ConfigError, UmanipError
+from umanip_ros.core.errors import ConfigError, DataError, UmanipError
 from umanip_ros.core.task.scenario import Route, load_scenario
 from umanip_ros.core.teleop.teacher import ScriptedTeacher, generate_demonstrations, to_dataset
 
@@ -38,7 +38,7 @@ def test_every_demonstration_reaches_the_goal_without_collision(demos, name):
     for d in ds:
         assert not sc.collides(d.positions).any()       # inflated by evaluation.clearance
         assert sc.in_goal(d.positions[-1]) and not sc.in_goal(d.positions[:-1]).any()
-        np.testing.assert_array_equal(d.velocities[-1], [0.0, 0.0])
+        np.testing.assert_array_equal(d.velocities[-1], np.zeros(sc.dims))
         assert sc.in_start(d.start) and np.array_equal(d.positions[0], d.start)
         speed = np.linalg.norm(d.velocities, axis=1)
         assert speed.max() <= sc.evaluation.max_speed
@@ -224,3 +224,93 @@ def test_planar_demonstrations_are_pinned():
                                                           -0.01828776181469062], rtol=1e-12)
     assert digest.hexdigest() == \
         'e676fd3e5d00c06cdd16bbf8ab0d5b05e44b7451c8014f99ea6be98bd044864a'
+
+
+# --------------------------------------------------------------------------- 3-D
+
+@pytest.mark.parametrize('seed', [1, 2, 3, 4, 5])
+def test_3d_teacher_lifts_over_or_goes_around_safely(seed):
+    sc = load_scenario('over_or_around')
+    box = sc.obstacles[0]
+    top = sc.height + box.height * sc.plane.scale
+    demos = generate_demonstrations(sc, n=4, seed=seed)
+    assert {d.route for d in demos} == {'over', 'around'}
+    for d in demos:
+        assert d.positions.shape == d.velocities.shape == (len(d), 3)
+        assert not sc.collides(d.positions).any() and sc.in_goal(d.positions[-1])
+        assert np.linalg.norm(d.velocities, axis=1).max() <= sc.evaluation.max_speed
+        over_box = box.contains(sc.from_plane(d.positions[:, :2]))
+        if d.route == 'over':
+            # Up, above the box's top (with its clearance) while over it, then down again.
+            assert over_box.any()
+            assert d.positions[over_box, 2].min() > top + sc.evaluation.clearance
+            assert d.positions[-1, 2] - sc.height <= sc.goal_radius_m < top - sc.height
+        else:
+            # Around it at the plane's height: the wobble moves it up and down by mm only.
+            assert not over_box.any()
+            assert np.abs(d.positions[:, 2] - sc.height).max() < 0.02
+
+
+def test_3d_conflict_near_the_start_is_vz_against_vy():
+    sc = load_scenario('over_or_around')
+    first = {'over': [], 'around': []}
+    for d in generate_demonstrations(sc):
+        first[d.route].append(d.velocities[:100].mean(axis=0))   # the first second
+    over, around = np.mean(first['over'], axis=0), np.mean(first['around'], axis=0)
+    assert over[2] > 0.02 and abs(over[1]) < 0.005
+    assert around[1] < -0.02 and abs(around[2]) < 0.005
+    assert over[0] < -0.02 and around[0] < -0.02
+    assert abs(over[0] - around[0]) < 0.25 * abs(over[0])
+
+
+def test_noise_free_3d_teacher_follows_its_route():
+    sc = load_scenario('over_or_around')
+    for d in generate_demonstrations(sc, n=2, noise=0.0):
+        for w in sc.route_m(d.route)[:-1]:
+            assert np.min(np.linalg.norm(d.positions - w, axis=1)) <= \
+                sc.teacher.waypoint_tolerance
+        np.testing.assert_allclose(np.linalg.norm(d.velocities[:200], axis=1),
+                                   sc.teacher.speed)
+
+
+def test_3d_wobble_is_alike_sideways_and_up_and_down():
+    # In the middle of the around route's straight leg along -x at the plane's height, the
+    # direction wobbles as much in y as in z: the rotation has no preferred axis.
+    sc = load_scenario('over_or_around')
+    sideways, vertical = [], []
+    for d in generate_demonstrations(sc, n=10, seed=7):
+        if d.route != 'around':
+            continue
+        u = sc.from_plane(d.positions)[:, 0]
+        v = d.velocities[(u < 0.3) & (u > -0.2)]
+        sideways.append(np.arcsin(v[:, 1] / np.linalg.norm(v, axis=1)))
+        vertical.append(np.arcsin(v[:, 2] / np.linalg.norm(v, axis=1)))
+    sideways, vertical = np.concatenate(sideways), np.concatenate(vertical)
+    assert len(sideways) > 1000
+    assert 0.05 < vertical.std() < sc.teacher.noise
+    assert 0.7 < sideways.std() / vertical.std() < 1.4
+    # The speed wobble stays the planar teacher's: within SPEED_FACTOR_RANGE of the speed.
+    speed = np.linalg.norm(v, axis=1) / sc.teacher.speed
+    assert speed.min() >= 0.5 - 1e-12 and speed.max() <= 1.5 + 1e-12
+
+
+def test_3d_commands_want_3d_positions():
+    sc = load_scenario('over_or_around')
+    t = ScriptedTeacher(sc)
+    start, _ = t.begin(0)
+    assert start.shape == (3,) and t.command(start).shape == (3,)
+    with pytest.raises(DataError, match=r"expected a position of 3 numbers \(m\) for scenario "
+                                        r"'over_or_around', got shape \(2,\)"):
+        t.command(start[:2])
+
+
+def test_to_dataset_names_the_third_axis():
+    sc = load_scenario('over_or_around')
+    demos = generate_demonstrations(sc, n=2, seed=1)
+    data = to_dataset(demos)
+    assert data.state_names == ('x', 'y', 'z') and data.action_names == ('vx', 'vy', 'vz')
+    assert data.states.shape == data.actions.shape == (sum(len(d) for d in demos), 3)
+    flat = to_dataset(generate_demonstrations(load_scenario('one_obstacle'), n=2))
+    assert flat.state_names == ('x', 'y') and flat.action_names == ('vx', 'vy')
+    with pytest.raises(DataError, match='mixed'):
+        to_dataset([demos[0], generate_demonstrations(load_scenario('one_obstacle'), n=2)[0]])

@@ -54,6 +54,16 @@ TWIST_FIELDS = ('vx', 'vy', 'vz', 'wx', 'wy', 'wz')
 DEFAULT_STATE = ('x', 'y')
 DEFAULT_ACTION = ('vx', 'vy')
 
+
+def position_fields(dims):
+    """The state and action fields of a point moving along the first ``dims`` axes of the base
+    frame: ``(('x', 'y'), ('vx', 'vy'))`` for a planar task (the defaults), with ``'z'`` and
+    ``'vz'`` for a 3-D one."""
+    if dims not in (2, 3):
+        raise ConfigError(f'position_fields: expected 2 or 3 dimensions, got {dims!r}')
+    return POSE_FIELDS[:dims], TWIST_FIELDS[:dims]
+
+
 #: The tool pointing down, as ``lbr_link_ee`` in ``lbr_link_0`` (qx, qy, qz, qw): 180 degrees
 #: about y, so z points down and x along -x.  It is the orientation the arm reaches from its zero
 #: configuration by bending A2, A4 and A6 only, what the simulated arm holds and what ``ee_pose``

@@ -7,7 +7,7 @@ point reaches the goal region without ever touching an obstacle inflated by
 ``evaluation.clearance``; touching one ends the trial as a collision; otherwise it times out at
 ``evaluation.timeout_s``.  Timeouts that barely moved during the last ``evaluation.stall_window_s``
 are also counted as stalls: the failure of a policy that averages two action choices into
-almost nothing.
+almost nothing.  In a 3-D scenario the point moves in (x, y, z); everything else is the same.
 """
 
 import math
@@ -39,9 +39,9 @@ class EvaluationResult:
     stalled : (trials,) bool
     durations_s : (trials,) float
         When each trial ended (the timeout for timeouts).
-    starts : (trials, 2) float
-        Start positions in metres.
-    paths : list of (T_i, 2) arrays, or None
+    starts : (trials, dims) float
+        Start positions in metres: (x, y), in a 3-D scenario (x, y, z).
+    paths : list of (T_i, dims) arrays, or None
         Each trial's positions in metres, start included, up to where it ended.
     """
 
@@ -71,7 +71,7 @@ class EvaluationResult:
 
 
 def evaluation_starts(scenario, n_trials=None, seed=None):
-    """The evaluator's default start points: ``n_trials`` from the start region, (n, 2) metres.
+    """The evaluator's default start points: ``n_trials`` from the start region, (n, dims) m.
 
     Deterministic per ``seed`` (default ``evaluation.seed``) and drawn from a stream of their
     own, so they differ from the teacher's start points even where the seeds coincide.
@@ -89,7 +89,8 @@ def evaluate(policy_fn, scenario, n_trials=None, seed=None, starts=None, dt=None
     Parameters
     ----------
     policy_fn : callable
-        Maps (N, 2) positions in metres to (N, 2) velocities in m/s (e.g. ``policy.predict``).
+        Maps (N, dims) positions in metres to (N, dims) velocities in m/s (e.g.
+        ``policy.predict``): (x, y) -> (vx, vy), in a 3-D scenario (x, y, z) -> (vx, vy, vz).
         It is called once per step with all N trials; row i is always trial i (finished trials
         stay where they ended and their commands are ignored), so a stateful closed-loop
         policy can keep one controller per row.
@@ -97,12 +98,12 @@ def evaluate(policy_fn, scenario, n_trials=None, seed=None, starts=None, dt=None
     n_trials, seed : int, optional
         How many start points to draw and from which seed (defaults ``evaluation.trials`` and
         ``evaluation.seed``); ignored when ``starts`` is given.
-    starts : (N, 2) array, optional
+    starts : (N, dims) array, optional
         Start positions in metres.
     dt : float, optional
         Control period in s (default one period at ``teacher.rate_hz``, the demonstrations').
     record_paths : bool
-        Keep each trial's path (memory: steps x trials x 16 bytes).
+        Keep each trial's path (memory: steps x trials x dims x 8 bytes).
 
     Returns
     -------
@@ -111,9 +112,11 @@ def evaluate(policy_fn, scenario, n_trials=None, seed=None, starts=None, dt=None
     ev = scenario.evaluation
     if starts is None:
         starts = evaluation_starts(scenario, n_trials, seed)
+    dims = scenario.dims
     starts = np.array(starts, dtype=np.float64)
-    if starts.ndim != 2 or starts.shape[1] != 2 or len(starts) == 0:
-        raise DataError(f'evaluate: starts must be an (N, 2) array of metres, got {starts.shape}')
+    if starts.ndim != 2 or starts.shape[1] != dims or len(starts) == 0:
+        raise DataError(f'evaluate: starts must be an (N, {dims}) array of metres for the '
+                        f'{dims}-D scenario {scenario.name!r}, got {starts.shape}')
     if not np.all(np.isfinite(starts)):
         raise DataError('evaluate: starts holds NaN or inf')
     dt = 1.0 / scenario.teacher.rate_hz if dt is None else checks.positive(dt, 'dt')
@@ -124,7 +127,7 @@ def evaluate(policy_fn, scenario, n_trials=None, seed=None, starts=None, dt=None
     # Positions at every step when paths are kept, otherwise a ring buffer long enough to look
     # back one stall window.
     keep = steps + 1 if record_paths else window + 1
-    history = np.empty((keep, n, 2))
+    history = np.empty((keep, n, dims))
     pos = starts.copy()
     history[0] = pos
 
@@ -139,9 +142,9 @@ def evaluate(policy_fn, scenario, n_trials=None, seed=None, starts=None, dt=None
             break
         last = k
         v = np.asarray(policy_fn(pos.copy()), dtype=np.float64)
-        if v.shape != (n, 2):
+        if v.shape != (n, dims):
             raise DataError(f'evaluate: policy_fn returned shape {v.shape} for {n} positions; '
-                            f'expected ({n}, 2) velocities in m/s')
+                            f'expected ({n}, {dims}) velocities in m/s')
         if not np.all(np.isfinite(v[active])):
             raise DataError(f'evaluate: policy_fn returned NaN or inf at step {k}')
         v = clamp_norm(v, ev.max_speed)

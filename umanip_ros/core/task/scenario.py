@@ -6,6 +6,17 @@ and the file says how they map onto the robot's plane in metres in ``lbr_link_0`
 
     x = origin[0] + scale * u,   y = origin[1] + scale * v,   z = origin[2]  (tool pointing down)
 
+A scenario is planar (2-D, the paper's) when its points are [u, v], and 3-D when they are
+[u, v, w]: w is the normalised height above the plane, ``z = origin[2] + scale * w``, on the same
+scale as u and v.  ``start.center``, ``start.half_extent``, ``goal.center`` and every waypoint
+then have three coordinates (``start.center`` decides; any point of the other length is an
+error naming its key).  Obstacles keep a footprint in (u, v) and may get a ``height`` (the top,
+normalised, above the plane); without one an obstacle is a wall through every height, as in a
+planar scenario, which has no heights at all.  In 3-D the start region is a box, the goal a ball,
+and a point touches an obstacle inflated by a clearance c when it lies inside the footprint grown
+by c and below height + c: the end effector carries an upright stylus, which touches a solid
+standing on the table when it is beside its footprint and lower than its top.
+
 Units: every length in the geometry sections (``start``, ``goal``, ``obstacles``, ``routes``) is
 normalised; the ``teacher`` and ``evaluation`` sections describe behaviour on the robot and are in
 SI units (metres, m/s, s, Hz).  Schema (keys marked * are required, the others default to the
@@ -15,16 +26,18 @@ values shown)::
     description: free text
     plane*: {origin: [0.48, 0.0, 0.55], scale: 0.2}     # metres, metres per normalised unit
     start*: {center: [0.9, 0.0], half_extent: [0.04, 0.12]}   # start region, a box
-    goal*: {center: [-0.8, 0.0], radius: 0.08}              # goal region, a disc
-    obstacles:                           # default: none
+    goal*: {center: [-0.8, 0.0], radius: 0.08}              # goal region, a disc (3-D: a ball)
+    obstacles:                           # default: none; center is [u, v] in 3-D too
       - {type: box, center: [0.1, 0.0], half_extent: [0.2, 0.25]}
       - {type: circle, center: [0.0, 0.5], radius: 0.1}
+      - {type: box, center: [0.1, 0.0], half_extent: [0.2, 0.25], height: 0.15}   # 3-D only
     routes*:                             # the teacher's equally valid action choices
       - {name: left, weight: 0.5, waypoints: [[0.5, 0.5], [-0.3, 0.55]]}
       - {name: right, weight: 0.5, waypoints: [[0.5, -0.5], [-0.3, -0.55]]}
     teacher:
       speed: 0.05                # m/s, the teacher's cruising speed
-      noise: 0.15                # std of the heading (rad) and relative speed wobble
+      noise: 0.15                # std of the heading (rad; in 3-D of each axis of a rotation
+                                 # of the direction) and of the relative speed wobble
       noise_correlation_s: 0.5   # how smooth the wobble is (Ornstein-Uhlenbeck time constant)
       rate_hz: 100.0             # command rate of the demonstrations
       waypoint_tolerance: 0.01   # m, how close the teacher gets before turning to the next
@@ -46,9 +59,11 @@ region keep ``evaluation.clearance`` from every obstacle, and every route -- fro
 each corner of the start region through its waypoints to the goal -- keeps ``clearance +
 teacher.waypoint_tolerance`` (the teacher turns that early).  Every problem raises
 :class:`ConfigError` naming the file and the key.  The metric queries of :class:`Scenario` take
-and return metres.
+and return metres, points of the scenario's :attr:`Scenario.dims` coordinates ((x, y) or
+(x, y, z)).
 """
 
+import itertools
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
@@ -61,48 +76,76 @@ from umanip_ros.core.errors import ConfigError
 
 # --------------------------------------------------------------------------- geometry
 
+def _with_top(footprint, points, height):
+    # The clearance of a solid with this footprint, standing up to ``height``, from 3-D points:
+    # the larger of the distance beside the footprint and the height above the top.
+    if height is None or points.shape[-1] < 3:
+        return footprint
+    return np.maximum(footprint, points[..., 2] - height)
+
+
 @dataclass(frozen=True, eq=False)
 class Box:
-    """An axis-aligned box obstacle, in normalised plane units."""
+    """An axis-aligned box obstacle, in normalised plane units.
+
+    ``center`` and ``half_extent`` are its footprint (u, v); ``height`` is its top above the
+    plane (None: a wall through every height).
+    """
 
     center: np.ndarray
     half_extent: np.ndarray
+    height: float = None
     type = 'box'
 
-    def signed_distance(self, uv):
-        """Distance from each point of ``uv`` (N, 2) to the surface; negative inside."""
-        q = np.abs(np.asarray(uv, dtype=np.float64) - self.center) - self.half_extent
+    def signed_distance(self, points):
+        """Clearance of each point (N, 2) or (N, 3) from the box; negative inside.
+
+        For (u, v) points, and for walls, it is the distance to the footprint's rim.  For
+        (u, v, w) points below a top it is the larger of that and the height above the top: the
+        inflation of footprint and top at which the point would touch (the Euclidean distance
+        except beside the top's edges, where it is less).
+        """
+        p = np.asarray(points, dtype=np.float64)
+        q = np.abs(p[..., :2] - self.center) - self.half_extent
         outside = np.linalg.norm(np.maximum(q, 0.0), axis=-1)
         inside = np.minimum(q.max(axis=-1), 0.0)
-        return outside + inside
+        return _with_top(outside + inside, p, self.height)
 
-    def contains(self, uv, margin=0.0):
+    def contains(self, points, margin=0.0):
         """Whether each point lies inside the box grown by ``margin``."""
-        return self.signed_distance(uv) <= margin
+        return self.signed_distance(points) <= margin
 
     def to_dict(self):
         return {'type': self.type, 'center': self.center.tolist(),
-                'half_extent': self.half_extent.tolist()}
+                'half_extent': self.half_extent.tolist(), **_height_dict(self.height)}
 
 
 @dataclass(frozen=True, eq=False)
 class Circle:
-    """A disc obstacle, in normalised plane units."""
+    """A disc obstacle (an upright cylinder up to ``height``), in normalised plane units."""
 
     center: np.ndarray
     radius: float
+    height: float = None
     type = 'circle'
 
-    def signed_distance(self, uv):
-        """Distance from each point of ``uv`` (N, 2) to the rim; negative inside."""
-        d = np.asarray(uv, dtype=np.float64) - self.center
-        return np.linalg.norm(d, axis=-1) - self.radius
+    def signed_distance(self, points):
+        """Clearance of each point (N, 2) or (N, 3) from the disc; negative inside (as
+        :meth:`Box.signed_distance`)."""
+        p = np.asarray(points, dtype=np.float64)
+        d = p[..., :2] - self.center
+        return _with_top(np.linalg.norm(d, axis=-1) - self.radius, p, self.height)
 
-    def contains(self, uv, margin=0.0):
-        return self.signed_distance(uv) <= margin
+    def contains(self, points, margin=0.0):
+        return self.signed_distance(points) <= margin
 
     def to_dict(self):
-        return {'type': self.type, 'center': self.center.tolist(), 'radius': self.radius}
+        return {'type': self.type, 'center': self.center.tolist(), 'radius': self.radius,
+                **_height_dict(self.height)}
+
+
+def _height_dict(height):
+    return {} if height is None else {'height': height}
 
 
 OBSTACLE_TYPES = {'box': Box, 'circle': Circle}
@@ -110,7 +153,8 @@ OBSTACLE_TYPES = {'box': Box, 'circle': Circle}
 
 @dataclass(frozen=True, eq=False)
 class Plane:
-    """Where normalised (u, v) lies in ``lbr_link_0``: ``xy = origin[:2] + scale * uv``."""
+    """Where normalised points lie in ``lbr_link_0``: ``xy = origin[:2] + scale * uv``, and
+    ``z = origin[2] + scale * w`` for a height w above the plane."""
 
     origin: np.ndarray
     scale: float
@@ -167,9 +211,18 @@ DEFAULT_DEMONSTRATIONS = 10
 
 # --------------------------------------------------------------------------- the scenario
 
+#: The coordinates of a normalised point and of a point in metres, by the scenario's dims.
+NORMALISED_AXES = {2: '[u, v]', 3: '[u, v, w]'}
+METRIC_AXES = {2: '(x, y)', 3: '(x, y, z)'}
+
+
 @dataclass(eq=False)
 class Scenario:
-    """A loaded, validated scenario.  Geometry attributes are normalised; queries use metres."""
+    """A loaded, validated scenario.  Geometry attributes are normalised; queries use metres.
+
+    The queries take and return points of :attr:`dims` coordinates, (x, y) or (x, y, z);
+    :meth:`to_plane` and :meth:`from_plane` map points of either length.
+    """
 
     name: str
     plane: Plane
@@ -183,18 +236,37 @@ class Scenario:
     description: str = ''
     source: str = '<dict>'
 
+    @property
+    def dims(self):
+        """2 for a planar scenario ((u, v) points), 3 for one with heights ((u, v, w))."""
+        return len(self.start.center)
+
+    def require_planar(self, user):
+        """Raise :class:`ConfigError` unless the scenario is planar: ``user`` (e.g. 'the
+        simulator') handles only planar scenarios."""
+        if self.dims != 2:
+            raise ConfigError(f'{self.source}: scenario {self.name!r} is 3-D (its points are '
+                              f'[u, v, w]); {user} supports planar scenarios only ([u, v] '
+                              'points)')
+
     # -- conversions ---------------------------------------------------------------------------
-    def to_plane(self, uv):
-        """Normalised (..., 2) -> metres (..., 2) in ``lbr_link_0``."""
-        return self.plane.origin[:2] + self.plane.scale * _points(uv, 'uv')
+    def to_plane(self, points):
+        """Normalised (..., 2) (u, v) or (..., 3) (u, v, w) -> metres (x, y) or (x, y, z) in
+        ``lbr_link_0``."""
+        p = _points(points, 'points', (2, 3))
+        return self.plane.origin[:p.shape[-1]] + self.plane.scale * p
 
-    def from_plane(self, xy):
-        """Metres (..., 2) in ``lbr_link_0`` -> normalised (..., 2)."""
-        return (_points(xy, 'xy') - self.plane.origin[:2]) / self.plane.scale
+    def from_plane(self, points):
+        """Metres (..., 2) or (..., 3) in ``lbr_link_0`` -> normalised, the same length."""
+        p = _points(points, 'points', (2, 3))
+        return (p - self.plane.origin[:p.shape[-1]]) / self.plane.scale
 
-    def to_plane3(self, uv):
-        """Normalised (..., 2) -> (..., 3) metres, at the plane's height."""
-        xy = self.to_plane(uv)
+    def to_plane3(self, points):
+        """Normalised (..., 2) or (..., 3) -> (..., 3) metres; (u, v) at the plane's height."""
+        p = _points(points, 'points', (2, 3))
+        if p.shape[-1] == 3:
+            return self.to_plane(p)
+        xy = self.to_plane(p)
         z = np.full(xy.shape[:-1] + (1,), self.plane.origin[2])
         return np.concatenate([xy, z], axis=-1)
 
@@ -228,76 +300,103 @@ class Scenario:
                           f'expected one of {self.route_names}')
 
     def route_m(self, name):
-        """The route's waypoints followed by the goal centre, (K + 1, 2) metres."""
+        """The route's waypoints followed by the goal centre, (K + 1, dims) metres."""
         r = self.route(name)
-        return self.to_plane(np.vstack([r.waypoints.reshape(-1, 2), self.goal.center]))
+        return self.to_plane(np.vstack([r.waypoints.reshape(-1, self.dims), self.goal.center]))
 
-    # -- metric queries, vectorised over (..., 2) metres -------------------------------------
-    def signed_distance(self, xy):
-        """Distance in metres to the nearest obstacle surface (negative inside; inf if none)."""
-        uv = self.from_plane(xy)
+    # -- metric queries, vectorised over (..., dims) metres -----------------------------------
+    def _normalised(self, points, what):
+        p = np.asarray(points, dtype=np.float64)
+        if p.ndim == 0 or p.shape[-1] != self.dims:
+            raise ConfigError(f'{what}: expected points of shape (..., {self.dims}) in metres, '
+                              f'{METRIC_AXES[self.dims]} in the {self.dims}-D scenario '
+                              f'{self.name!r}, got shape {p.shape}')
+        return self.from_plane(p)
+
+    def signed_distance(self, points):
+        """Clearance in metres from the nearest obstacle (negative inside; inf if none).
+
+        The distance to the nearest obstacle surface; in 3-D, beside the top edge of an
+        obstacle with a height, the clearance of the collision rule (see :meth:`Box.
+        signed_distance`), so that ``collides`` is ``signed_distance <= clearance``.
+        """
+        uv = self._normalised(points, 'signed_distance')
         d = np.full(uv.shape[:-1], np.inf)
         for ob in self.obstacles:
             d = np.minimum(d, ob.signed_distance(uv))
         return d * self.plane.scale
 
-    def collides(self, xy, clearance=None):
+    def collides(self, points, clearance=None):
         """Whether each point touches an obstacle inflated by ``clearance`` metres.
 
-        ``clearance`` defaults to ``evaluation.clearance``; pass 0 for the bare obstacles.
+        ``clearance`` defaults to ``evaluation.clearance``; pass 0 for the bare obstacles.  In
+        3-D an obstacle with a height is inflated sideways and upwards alike.
         """
         if clearance is None:
             clearance = self.evaluation.clearance
-        return self.signed_distance(xy) <= clearance
+        return self.signed_distance(points) <= clearance
 
-    def in_goal(self, xy):
-        """Whether each point lies in the goal region."""
-        d = np.linalg.norm(self.from_plane(xy) - self.goal.center, axis=-1)
+    def in_goal(self, points):
+        """Whether each point lies in the goal region (a disc, in 3-D a ball)."""
+        d = np.linalg.norm(self._normalised(points, 'in_goal') - self.goal.center, axis=-1)
         return d <= self.goal.radius
 
-    def in_start(self, xy):
+    def in_start(self, points):
         """Whether each point lies in the start region."""
-        q = np.abs(self.from_plane(xy) - self.start.center)
+        q = np.abs(self._normalised(points, 'in_start') - self.start.center)
         return np.all(q <= self.start.half_extent + 1e-12, axis=-1)
 
     def start_point(self, xy=None, rng=None):
-        """Where to start, (2,) metres: drawn from the start region with ``rng`` if one is given,
-        else ``xy`` if given (two finite numbers), else the start region's centre."""
+        """Where to start, (dims,) metres: drawn from the start region with ``rng`` if one is
+        given, else ``xy`` if given (dims finite numbers), else the start region's centre."""
         if rng is not None:
             return self.sample_starts(1, rng)[0]
         if xy is None:
             return self.start_center_m
         point = np.asarray(xy, dtype=np.float64)
-        if point.shape != (2,) or not np.all(np.isfinite(point)):
-            raise ConfigError(f'start point: expected two finite numbers (m), got {xy!r}')
+        if point.shape != (self.dims,) or not np.all(np.isfinite(point)):
+            names = {2: 'two', 3: 'three'}[self.dims]
+            raise ConfigError(f'start point: expected {names} finite numbers (m), got {xy!r}')
         return point
 
     def sample_starts(self, n, rng=None):
-        """``n`` points drawn uniformly from the start region, (n, 2) metres.
+        """``n`` points drawn uniformly from the start region, (n, dims) metres.
 
         ``rng`` is a ``numpy.random.Generator`` or anything ``default_rng`` accepts.
         """
         rng = np.random.default_rng(rng)
-        uv = self.start.center + self.start.half_extent * rng.uniform(-1.0, 1.0, (int(n), 2))
+        uv = self.start.center + self.start.half_extent * rng.uniform(
+            -1.0, 1.0, (int(n), self.dims))
         return self.to_plane(uv)
 
-    def bounds_m(self, margin=0.1):
-        """``(xmin, xmax, ymin, ymax)`` in metres around all geometry (for plots).
+    def bounds_m(self, margin=0.1, axes='xy'):
+        """``(min, max, min, max)`` in metres of two ``axes`` around all geometry (for plots).
 
-        ``margin`` is added on every side, in normalised units.
+        ``axes`` is ``'xy'`` (the top view) or, for a side view, ``'xz'`` or ``'yz'``; a planar
+        scenario's geometry lies at the plane's height, obstacles with a height reach up to
+        their top.  ``margin`` is added on every side, in normalised units.
         """
+        if axes not in ('xy', 'xz', 'yz'):
+            raise ConfigError(f"bounds_m: axes: expected 'xy', 'xz' or 'yz', got {axes!r}")
         pts = [self.start.center - self.start.half_extent,
                self.start.center + self.start.half_extent,
                self.goal.center - self.goal.radius, self.goal.center + self.goal.radius]
+        for r in self.routes:
+            pts += list(r.waypoints.reshape(-1, self.dims))
+        pts = [self._lift(q) for q in pts]
         for ob in self.obstacles:
             ext = ob.half_extent if isinstance(ob, Box) else np.full(2, ob.radius)
-            pts += [ob.center - ext, ob.center + ext]
-        for r in self.routes:
-            pts += list(r.waypoints.reshape(-1, 2))
+            top = 0.0 if ob.height is None else ob.height
+            pts += [np.append(ob.center - ext, 0.0), np.append(ob.center + ext, top)]
         pts = np.asarray(pts)
         lo = self.to_plane(pts.min(axis=0) - margin)
         hi = self.to_plane(pts.max(axis=0) + margin)
-        return float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1])
+        i, j = ('xyz'.index(a) for a in axes)
+        return float(lo[i]), float(hi[i]), float(lo[j]), float(hi[j])
+
+    def _lift(self, point):
+        # A normalised point with its height: a planar scenario's lie on the plane.
+        return point if len(point) == 3 else np.append(point, 0.0)
 
     # -- (de)serialisation ---------------------------------------------------------------------
     @classmethod
@@ -316,7 +415,8 @@ class Scenario:
             'goal': {'center': self.goal.center.tolist(), 'radius': self.goal.radius},
             'obstacles': [ob.to_dict() for ob in self.obstacles],
             'routes': [{'name': r.name, 'weight': r.weight,
-                        'waypoints': r.waypoints.reshape(-1, 2).tolist()} for r in self.routes],
+                        'waypoints': r.waypoints.reshape(-1, self.dims).tolist()}
+                       for r in self.routes],
             'teacher': {f.name: getattr(self.teacher, f.name) for f in fields(TeacherConfig)},
             'demonstrations': self.demonstrations,
             'evaluation': {f.name: getattr(self.evaluation, f.name)
@@ -324,10 +424,11 @@ class Scenario:
         }
 
 
-def _points(a, what):
+def _points(a, what, lengths):
     a = np.asarray(a, dtype=np.float64)
-    if a.ndim == 0 or a.shape[-1] != 2:
-        raise ConfigError(f'{what} must have shape (..., 2), got {a.shape}')
+    if a.ndim == 0 or a.shape[-1] not in lengths:
+        raise ConfigError(f'{what} must have shape (..., {" or ".join(map(str, lengths))}), '
+                          f'got {a.shape}')
     return a
 
 
@@ -402,6 +503,20 @@ class _Checker:
             self.fail(key, f'a list of {n} numbers', value)
         return np.array([self.number(v, f'{key}[{i}]', low) for i, v in enumerate(value)])
 
+    def dims(self, value, key):
+        """How many coordinates the scenario's points have, from its first point ``value``."""
+        if not isinstance(value, (list, tuple)) or len(value) not in NORMALISED_AXES:
+            self.fail(key, 'a list of 2 numbers [u, v] (a planar scenario) or of 3 numbers '
+                           '[u, v, w] (a 3-D one: w is the height above the plane)', value)
+        return len(value)
+
+    def point(self, value, key, dims, low=None):
+        """A point of a scenario whose points have ``dims`` coordinates."""
+        if not isinstance(value, (list, tuple)) or len(value) != dims:
+            self.fail(key, f'a list of {dims} numbers {NORMALISED_AXES[dims]} like start.center '
+                           f'(the scenario is {"3-D" if dims == 3 else "planar"})', value)
+        return self.vector(value, key, dims, low)
+
     def string(self, value, key):
         if not isinstance(value, str) or not value.strip():
             self.fail(key, 'a non-empty string', value)
@@ -447,11 +562,12 @@ def _parse(data, source, default_name):
                   chk.number(pl['scale'], 'plane.scale', 0.0, strict=True))
 
     st = chk.mapping(data['start'], 'start', ('center', 'half_extent'), ('center', 'half_extent'))
-    start = StartRegion(chk.vector(st['center'], 'start.center', 2),
-                        chk.vector(st['half_extent'], 'start.half_extent', 2, low=0.0))
+    dims = chk.dims(st['center'], 'start.center')
+    start = StartRegion(chk.point(st['center'], 'start.center', dims),
+                        chk.point(st['half_extent'], 'start.half_extent', dims, low=0.0))
 
     go = chk.mapping(data['goal'], 'goal', ('center', 'radius'), ('center', 'radius'))
-    goal = GoalRegion(chk.vector(go['center'], 'goal.center', 2),
+    goal = GoalRegion(chk.point(go['center'], 'goal.center', dims),
                       chk.number(go['radius'], 'goal.radius', 0.0, strict=True))
 
     obstacles = []
@@ -465,16 +581,20 @@ def _parse(data, source, default_name):
         kind = ob.get('type')
         if kind not in OBSTACLE_TYPES:
             chk.fail(f'{key}.type', f'one of {sorted(OBSTACLE_TYPES)}', kind)
+        size = 'half_extent' if kind == 'box' else 'radius'
+        chk.mapping(ob, key, ('type', 'center', size, 'height'), ('center', size))
+        center = chk.vector(ob['center'], f'{key}.center', 2)
         if kind == 'box':
-            chk.mapping(ob, key, ('type', 'center', 'half_extent'), ('center', 'half_extent'))
-            obstacles.append(Box(chk.vector(ob['center'], f'{key}.center', 2),
-                                 chk.vector(ob['half_extent'], f'{key}.half_extent', 2,
-                                            low=0.0)))
+            size = chk.vector(ob['half_extent'], f'{key}.half_extent', 2, low=0.0)
         else:
-            chk.mapping(ob, key, ('type', 'center', 'radius'), ('center', 'radius'))
-            obstacles.append(Circle(chk.vector(ob['center'], f'{key}.center', 2),
-                                    chk.number(ob['radius'], f'{key}.radius', 0.0,
-                                               strict=True)))
+            size = chk.number(ob['radius'], f'{key}.radius', 0.0, strict=True)
+        height = None
+        if 'height' in ob:
+            if dims != 3:
+                raise ConfigError(f'{source}: {key}.height: a planar scenario has no heights '
+                                  '(its obstacles are walls); with [u, v, w] points it is 3-D')
+            height = chk.number(ob['height'], f'{key}.height', 0.0, strict=True)
+        obstacles.append(OBSTACLE_TYPES[kind](center, size, height))
 
     raw_routes = data['routes']
     if not isinstance(raw_routes, list) or not raw_routes:
@@ -489,9 +609,9 @@ def _parse(data, source, default_name):
         weight = chk.number(r.get('weight', 1.0), f'{key}.weight', 0.0, strict=True)
         wps = r.get('waypoints') or []
         if not isinstance(wps, list):
-            chk.fail(f'{key}.waypoints', 'a list of [u, v] points', wps)
-        wps = np.array([chk.vector(w, f'{key}.waypoints[{j}]', 2) for j, w in enumerate(wps)])
-        routes.append(Route(rname, weight, wps.reshape(-1, 2)))
+            chk.fail(f'{key}.waypoints', f'a list of {NORMALISED_AXES[dims]} points', wps)
+        wps = np.array([chk.point(w, f'{key}.waypoints[{j}]', dims) for j, w in enumerate(wps)])
+        routes.append(Route(rname, weight, wps.reshape(-1, dims)))
 
     teacher = _config(chk, data.get('teacher'), 'teacher', TeacherConfig, {'seed': 0},
                       {'route_choice': ROUTE_CHOICES})
@@ -525,7 +645,7 @@ def _check_solvable(sc):
     if d - sc.goal_radius_m <= clearance:
         raise ConfigError(f'{sc.source}: goal: the goal region overlaps obstacles[{i}] ({label})')
 
-    region = Box(sc.start.center, sc.start.half_extent)
+    region = Box(sc.start.center[:2], sc.start.half_extent[:2])
     for i, ob in enumerate(sc.obstacles):
         # Exact: the gap between two boxes is the distance from one centre to the box of
         # summed half extents; a disc's is its centre's distance to the box less its radius.
@@ -534,6 +654,10 @@ def _check_solvable(sc):
                 region.center)
         else:
             gap = region.signed_distance(ob.center) - ob.radius
+        if sc.dims == 3 and ob.height is not None:
+            # The clearance is the larger of the gap beside and the gap above, which depend on
+            # (u, v) and on w alone: its least over the region is the larger of their least.
+            gap = max(gap, sc.start.center[2] - sc.start.half_extent[2] - ob.height)
         if gap * sc.plane.scale <= clearance:
             raise ConfigError(f'{sc.source}: start: the start region overlaps obstacles[{i}] '
                               f'({label})')
@@ -544,7 +668,7 @@ def _check_solvable(sc):
     label = (f'obstacles inflated by evaluation.clearance + teacher.waypoint_tolerance = '
              f'{room:g} m')
     corners = sc.start.center + sc.start.half_extent * np.array(
-        [[0, 0], [1, 1], [1, -1], [-1, 1], [-1, -1]])
+        [(0,) * sc.dims, *itertools.product((1, -1), repeat=sc.dims)])
     for k, route in enumerate(sc.routes):
         key = f'routes[{k}] ({route.name!r})'
         for j, w in enumerate(route.waypoints):

@@ -7,6 +7,16 @@ measured position toward the route's waypoints and the goal at the teacher's spe
 Ornstein-Uhlenbeck wobble on heading and speed, slowing down near the goal and stopping in it.
 It works in metres and m/s on one position at a time, so a ROS node can drive a robot with it;
 :func:`generate_demonstrations` rolls it out on a point mass to make a data set without a robot.
+
+In a 3-D scenario (:attr:`Scenario.dims` 3) the state is (x, y, z) and the command (vx, vy, vz),
+and the heading wobble becomes a small random rotation of the direction of travel: a rotation
+vector whose three components are Ornstein-Uhlenbeck processes with the planar heading's std
+and time constant.  The planar wobble is the special case of a rotation about z.  The part of
+the rotation along the direction of travel only spins the command about itself, so the
+deviation has two degrees of freedom of that std each, the same whichever way the teacher
+moves: a hand wobbling sideways and up and down alike.  Noise on azimuth and elevation would
+instead wobble a vertical leg (lifting straight up) not at all sideways and jump when the
+direction passes the vertical, where the azimuth is undefined.
 """
 
 import math
@@ -16,7 +26,8 @@ import numpy as np
 
 from umanip_ros.core import checks
 from umanip_ros.core.data.dataset import Dataset
-from umanip_ros.core.errors import ConfigError, UmanipError
+from umanip_ros.core.data.schema import position_fields
+from umanip_ros.core.errors import ConfigError, DataError, UmanipError
 
 # Separate random streams, so that the route plan, each demonstration and the evaluator's start
 # points never share draws even when their seeds coincide.
@@ -39,14 +50,15 @@ class Demonstration:
     ----------
     times_s : (T,) float64
         Time of each command since the start of the demonstration.
-    positions : (T, 2) float64
-        End-effector (x, y) in metres when the command was issued (the state).
-    velocities : (T, 2) float64
-        The commanded (vx, vy) in m/s (the action).  The last one is zero: the teacher is in the
-        goal and lets go.
+    positions : (T, dims) float64
+        End-effector (x, y), in a 3-D scenario (x, y, z), in metres when the command was issued
+        (the state).
+    velocities : (T, dims) float64
+        The commanded (vx, vy) or (vx, vy, vz) in m/s (the action).  The last one is zero: the
+        teacher is in the goal and lets go.
     route : str
         Name of the route the teacher chose.
-    start : (2,) float64
+    start : (dims,) float64
         The start position in metres.
     """
 
@@ -76,8 +88,8 @@ class ScriptedTeacher:
         every block of that many consecutive indices contains at least two routes when the
         scenario has two or more, so a recorded data set is really inconsistent.
 
-    Use ``begin(index)`` at the start of each demonstration, then ``command(xy, dt)`` at every
-    control step until ``done``.
+    Use ``begin(index)`` at the start of each demonstration, then ``command(position, dt)`` at
+    every control step until ``done``.
     """
 
     def __init__(self, scenario, seed=None, noise=None, n_demonstrations=None):
@@ -90,7 +102,8 @@ class ScriptedTeacher:
         self._tolerance = cfg.waypoint_tolerance
         self._correlation = cfg.noise_correlation_s
         self._dt = 1.0 / cfg.rate_hz
-        self._goal = scenario.goal_center_m
+        self._dims = scenario.dims
+        self._goal = tuple(scenario.goal_center_m)
         self._goal_radius = scenario.goal_radius_m
         self._plans = {}
         self._route = None
@@ -129,7 +142,7 @@ class ScriptedTeacher:
         return list(self._plans[block])
 
     def begin(self, index, route=None, start=None):
-        """Start demonstration ``index``; returns ``(start_xy_m, route_name)``.
+        """Start demonstration ``index``; returns ``(start_m, route_name)``.
 
         ``route`` forces a route (by name) and ``start`` a start point (metres); by default both
         come from the plan and the start region.
@@ -145,7 +158,7 @@ class ScriptedTeacher:
         self._start = drawn_start if start is None else np.asarray(start, dtype=np.float64)
         self._rng = rng
         # Begin from the wobble's stationary distribution: every operator starts a bit off.
-        self._heading_noise = self.noise * rng.standard_normal()
+        self._turn_noise = self.noise * self._draw_turn()
         self._speed_noise = self.noise * rng.standard_normal()
         self._target = 0
         self._leg_origin = None
@@ -168,62 +181,96 @@ class ScriptedTeacher:
         return self._target
 
     # -- steering ------------------------------------------------------------------------------
-    def command(self, xy, dt=None):
-        """The velocity command (vx, vy) in m/s for the measured position ``xy`` (metres).
+    def command(self, position, dt=None):
+        """The velocity command in m/s for the measured ``position`` in metres.
 
+        Both have the scenario's dims: (x, y) -> (vx, vy), in 3-D (x, y, z) -> (vx, vy, vz).
         ``dt`` is the time since the last command (default: one period at ``rate_hz``); it sets
         how far the wobble moves, so the teacher behaves the same at any control rate.
         """
         if self._route is None:
             raise UmanipError('ScriptedTeacher.command: call begin(index) first')
-        x, y = (float(c) for c in np.asarray(xy, dtype=np.float64).reshape(2))
+        position = np.asarray(position, dtype=np.float64)
+        if position.size != self._dims:
+            raise DataError(f'ScriptedTeacher.command: expected a position of {self._dims} '
+                            f'numbers (m) for scenario {self.scenario.name!r}, got shape '
+                            f'{position.shape}')
+        p = tuple(float(c) for c in position.reshape(self._dims))
         dt = self._dt if dt is None else float(dt)
         if self._done:
-            return np.zeros(2)
-        gx, gy = self._goal
-        goal_dist = math.hypot(gx - x, gy - y)
+            return np.zeros(self._dims)
+        goal_dist = math.hypot(*_minus(self._goal, p))
         if goal_dist <= self._goal_radius:
             self._done = True
-            return np.zeros(2)
+            return np.zeros(self._dims)
         if self._leg_origin is None:
-            self._leg_origin = (x, y)
+            self._leg_origin = p
         last = len(self._targets) - 1
         while self._target < last:
-            tx, ty = self._targets[self._target]
-            ox, oy = self._leg_origin
+            t = tuple(self._targets[self._target])
             # Past the waypoint along the leg counts as reached: no looping back for it.
-            passed = (x - tx) * (tx - ox) + (y - ty) * (ty - oy) > 0.0
-            if math.hypot(tx - x, ty - y) > self._tolerance and not passed:
+            passed = _dot(_minus(p, t), _minus(t, self._leg_origin)) > 0.0
+            if math.hypot(*_minus(t, p)) > self._tolerance and not passed:
                 break
-            self._leg_origin = (tx, ty)
+            self._leg_origin = t
             self._target += 1
-        tx, ty = self._targets[self._target]
-        ax, ay = self._aim(x, y, tx, ty)
+        aim = self._aim(p, tuple(self._targets[self._target]))
 
         a = math.exp(-dt / self._correlation) if self._correlation > 0 else 0.0
         kick = self.noise * math.sqrt(1.0 - a * a)
-        self._heading_noise = a * self._heading_noise + kick * self._rng.standard_normal()
+        self._turn_noise = a * self._turn_noise + kick * self._draw_turn()
         self._speed_noise = a * self._speed_noise + kick * self._rng.standard_normal()
 
-        heading = math.atan2(ay - y, ax - x) + self._heading_noise
         speed = self._speed * min(max(1.0 + self._speed_noise, SPEED_FACTOR_RANGE[0]),
                                   SPEED_FACTOR_RANGE[1])
         if self._target == last:
             speed *= min(max(goal_dist / (SLOW_RADII * self._goal_radius), MIN_SLOW_FRACTION),
                          1.0)
-        return np.array([speed * math.cos(heading), speed * math.sin(heading)])
+        if self._dims == 2:
+            heading = math.atan2(aim[1] - p[1], aim[0] - p[0]) + self._turn_noise
+            return np.array([speed * math.cos(heading), speed * math.sin(heading)])
+        return speed * _rotate(np.subtract(aim, p), self._turn_noise)
 
-    def _aim(self, x, y, tx, ty):
+    def _draw_turn(self):
+        # The heading wobble's innovation: an angle in the plane, a rotation vector in 3-D.
+        return self._rng.standard_normal() if self._dims == 2 else self._rng.standard_normal(3)
+
+    def _aim(self, p, t):
         # Pursue a point LOOKAHEAD_M ahead on the leg rather than the waypoint itself: an
         # operator follows the line they have in mind, so drift is pulled back onto the route.
-        ox, oy = self._leg_origin
-        lx, ly = tx - ox, ty - oy
-        length = math.hypot(lx, ly)
+        o = self._leg_origin
+        leg = _minus(t, o)
+        length = math.hypot(*leg)
         if length < 1e-9:
-            return tx, ty
-        along = ((x - ox) * lx + (y - oy) * ly) / length
+            return t
+        along = _dot(_minus(p, o), leg) / length
         s = min(max(along, 0.0) + LOOKAHEAD_M, length) / length
-        return ox + s * lx, oy + s * ly
+        return tuple(oi + s * li for oi, li in zip(o, leg))
+
+
+# Plain float arithmetic on coordinate tuples, term by term in axis order: the planar teacher's
+# commands stay what they were when it was written for (x, y) alone.
+def _minus(a, b):
+    return tuple(ai - bi for ai, bi in zip(a, b))
+
+
+def _dot(a, b):
+    total = a[0] * b[0]
+    for ai, bi in zip(a[1:], b[1:]):
+        total += ai * bi
+    return total
+
+
+def _rotate(direction, rotation):
+    """The unit vector along ``direction`` turned by the rotation vector ``rotation``
+    (Rodrigues' formula)."""
+    d = direction / np.linalg.norm(direction)
+    angle = np.linalg.norm(rotation)
+    if angle < 1e-12:
+        return d
+    k = rotation / angle
+    return (d * math.cos(angle) + np.cross(k, d) * math.sin(angle)
+            + k * np.dot(k, d) * (1.0 - math.cos(angle)))
 
 
 def _quota(n, w, rng, need):
@@ -258,15 +305,15 @@ def generate_demonstrations(scenario, n=None, seed=None, noise=None):
     demos = []
     for index in range(n):
         start, route = teacher.begin(index)
-        xy = start.copy()
+        p = start.copy()
         positions, velocities = [], []
         for _ in range(max_steps):
-            v = teacher.command(xy, dt)
-            positions.append(xy)
+            v = teacher.command(p, dt)
+            positions.append(p)
             velocities.append(v)
             if teacher.done:
                 break
-            xy = xy + v * dt
+            p = p + v * dt
         if not teacher.done:
             raise ConfigError(f'{scenario.source}: the teacher did not reach the goal within '
                               f'evaluation.timeout_s = {scenario.evaluation.timeout_s} s in '
@@ -287,11 +334,18 @@ def generate_demonstrations(scenario, n=None, seed=None, noise=None):
 def to_dataset(demonstrations, gap_s=1.0):
     """Stack demonstrations into a :class:`Dataset` (states = positions, actions = velocities).
 
-    Stamps run on one clock, each demonstration ``gap_s`` after the previous one ended, as
-    successive recordings in one session would.
+    The state is ``('x', 'y')`` and the action ``('vx', 'vy')``, or ``('x', 'y', 'z')`` and
+    ``('vx', 'vy', 'vz')`` for demonstrations of a 3-D scenario.  Stamps run on one clock, each
+    demonstration ``gap_s`` after the previous one ended, as successive recordings in one
+    session would.
     """
     if not demonstrations:
         raise UmanipError('to_dataset: no demonstrations')
+    dims = {d.positions.shape[1] for d in demonstrations}
+    if len(dims) != 1:
+        raise DataError(f'to_dataset: demonstrations of {sorted(dims)} coordinates mixed; '
+                        'expected those of one scenario')
+    state_names, action_names = position_fields(dims.pop())
     stamps, offset = [], 0.0
     for d in demonstrations:
         stamps.append(np.round((d.times_s + offset) * 1e9).astype(np.int64))
@@ -300,5 +354,5 @@ def to_dataset(demonstrations, gap_s=1.0):
                    actions=np.concatenate([d.velocities for d in demonstrations]),
                    episodes=np.concatenate([np.full(len(d), k, dtype=np.int64)
                                             for k, d in enumerate(demonstrations)]),
-                   stamps_ns=np.concatenate(stamps),
-                   sources=['' for _ in demonstrations])
+                   stamps_ns=np.concatenate(stamps), state_names=state_names,
+                   action_names=action_names, sources=['' for _ in demonstrations])
