@@ -20,24 +20,35 @@ def pyplot():
     return plt
 
 
-def draw_scenario(ax, scenario):
-    """Obstacles (with their clearance), start region and goal of a scenario, in metres."""
+def draw_scenario(ax, scenario, view='xy'):
+    """Obstacles, start region and goal of a scenario, in metres, seen from above (``view``
+    'xy'; a 3-D scenario's obstacles with a height lighter) or, for a 3-D scenario, from the
+    side ('xz': obstacles up to their top, walls to the top of the plot)."""
     if scenario is None:
         return
     from matplotlib.patches import Circle, Rectangle
     k = scenario.plane.scale
+    xmin, xmax, ymin, ymax = scenario.bounds_m(axes=view)
+    side = view != 'xy'
+    i = 'xyz'.index(view[0])
     for ob in scenario.obstacles:
         c = scenario.to_plane(ob.center)
-        if ob.type == 'box':
-            h = ob.half_extent * k
-            ax.add_patch(Rectangle(c - h, *(2 * h), color='0.35', zorder=0))
+        h = ob.half_extent * k if ob.type == 'box' else np.full(2, ob.radius * k)
+        color = '0.35' if ob.height is None else '0.6'
+        if side:
+            top = ymax if ob.height is None else scenario.height + ob.height * k
+            ax.add_patch(Rectangle((c[i] - h[i], ymin), 2 * h[i], top - ymin, color=color,
+                                   zorder=0))
+        elif ob.type == 'box':
+            ax.add_patch(Rectangle(c - h, *(2 * h), color=color, zorder=0))
         else:
-            ax.add_patch(Circle(c, ob.radius * k, color='0.35', zorder=0))
-    ax.add_patch(Circle(scenario.goal_center_m, scenario.goal_radius_m, color='gold',
+            ax.add_patch(Circle(c, ob.radius * k, color=color, zorder=0))
+    axes = [i, 2] if side else [0, 1]
+    ax.add_patch(Circle(scenario.goal_center_m[axes], scenario.goal_radius_m, color='gold',
                         alpha=0.8, zorder=0))
-    c, h = scenario.start_center_m, scenario.start.half_extent * k
+    c = scenario.start_center_m[axes]
+    h = np.append(scenario.start.half_extent, 0.0)[axes] * k
     ax.add_patch(Rectangle(c - h, *(2 * h), fill=False, ls='--', color='tab:green', zorder=0))
-    xmin, xmax, ymin, ymax = scenario.bounds_m()
     ax.set_xlim(xmin, xmax)
     ax.set_ylim(ymin, ymax)
 

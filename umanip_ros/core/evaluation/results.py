@@ -98,23 +98,39 @@ def format_results(results):
 
 
 def plot_trials(path, scenario, evaluations):
-    """The evaluation trials' paths over the scenario, one panel per policy."""
+    """The evaluation trials' paths over the scenario, one panel per policy.
+
+    Seen from above; a 3-D scenario gets a second row with the side view (x-z).
+    """
     plt = pyplot()
     names = list(evaluations)
-    fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 4.4), squeeze=False)
+    heights = [4.4]
+    views = ('xy',)
+    if scenario.dims == 3:
+        # Rows as high as their views are at equal scale, plus the title and labels.
+        views = ('xy', 'xz')
+        heights = []
+        for view in views:
+            x0, x1, y0, y1 = scenario.bounds_m(axes=view)
+            heights.append(4.2 * (y1 - y0) / (x1 - x0) + 1.0)
+    fig, axes = plt.subplots(len(views), len(names), figsize=(4.2 * len(names), sum(heights)),
+                             squeeze=False, gridspec_kw={'height_ratios': heights})
     colors = {'success': 'tab:green', 'collision': 'tab:red', 'timeout': 'tab:blue'}
-    for ax, name in zip(axes[0], names):
-        result = evaluations[name]
-        draw_scenario(ax, scenario)
-        for p, outcome in zip(result.paths, result.outcomes):
-            ax.plot(p[:, 0], p[:, 1], color=colors[outcome], lw=1)
-        ax.set_title(f'{name}: {result.successes}/{result.trials} reached the goal')
-        ax.set_aspect('equal')
-        ax.set_xlabel('x [m]')
-    axes[0][0].set_ylabel('y [m]')
+    for row, view in zip(axes, views):
+        j = 'xyz'.index(view[1])
+        for ax, name in zip(row, names):
+            result = evaluations[name]
+            draw_scenario(ax, scenario, view)
+            for p, outcome in zip(result.paths, result.outcomes):
+                ax.plot(p[:, 0], p[:, j], color=colors[outcome], lw=1)
+            ax.set_title(f'{name}: {result.successes}/{result.trials} reached the goal'
+                         if view == 'xy' else f'{name}: side view')
+            ax.set_aspect('equal')
+            ax.set_xlabel('x [m]')
+        row[0].set_ylabel(f'{view[1]} [m]')
     handles = [plt.Line2D([], [], color=c, label=o) for o, c in colors.items()]
     fig.legend(handles=handles, loc='lower center', ncol=3)
-    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    fig.tight_layout(rect=(0, 0.06 * 4.4 / sum(heights), 1, 1))   # the legend below
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
