@@ -1,12 +1,15 @@
 """The ``umanip`` command line: one line and status 1 for a bad input, generate and curate."""
 
 import json
+from dataclasses import replace
 
 import pytest
 
 from umanip_ros import cli
 from umanip_ros.core.data import bag_reader
 from umanip_ros.core.evaluation.experiment import write_demonstration_bags
+from umanip_ros.core.evaluation.pointmass import evaluate
+from umanip_ros.core.policy import load_policy
 from umanip_ros.core.task.scenario import load_scenario
 from umanip_ros.core.teleop.teacher import generate_demonstrations
 
@@ -40,3 +43,41 @@ def test_cli_generate_and_curate(tmp_path, capsys):
     assert 'conflict cluster' in out.out and 'steps' in out.err   # progress is shown
     assert json.loads((tmp_path / 'c' / 'report.json').read_text())['parameters'][
         'variant'] == 'paper'
+
+
+def test_cli_generate_and_curate_a_3d_scenario(tmp_path, capsys, monkeypatch):
+    # Few training steps: this checks that the third axis goes through, not the curation.
+    parse = cli._params
+    monkeypatch.setattr(cli, '_params', lambda args: replace(
+        parse(args), uncertainty_steps=200, policy_steps=200))
+    assert cli.main(['generate', 'over_or_around', '--out', str(tmp_path / 's'),
+                     '--demos', '4']) == 0
+    bags = bag_reader.find_bags([tmp_path / 's'])
+    assert len(bags) == 4
+    assert cli.main(['curate', str(tmp_path / 's'), '--out', str(tmp_path / 'c'),
+                     '--state', 'x,y,z', '--action', 'vx,vy,vz']) == 0
+    assert 'conflict cluster' in capsys.readouterr().out
+    report = json.loads((tmp_path / 'c' / 'report.json').read_text())
+    assert report['parameters']['state_names'] == ['x', 'y', 'z']
+    assert report['parameters']['action_names'] == ['vx', 'vy', 'vz']
+    scenario = load_scenario('over_or_around')
+    raw = bag_reader.read_dataset(bags, ('x', 'y', 'z'), ('vx', 'vy', 'vz'))
+    assert raw.states[:, 2].max() > scenario.height + 0.07      # the teacher went over the box
+    kept = bag_reader.read_dataset(bag_reader.find_bags([tmp_path / 'c' / 'bags']),
+                                   ('x', 'y', 'z'), ('vx', 'vy', 'vz'))
+    assert len(kept) == report['counts']['samples'] - report['counts']['removed']
+    # The curated policy drives the 3-D point mass.
+    for name in ('policy', 'policy_raw'):
+        policy = load_policy(tmp_path / 'c' / name)
+        assert policy.predict(raw.states[:5]).shape == (5, 3)
+        result = evaluate(policy.predict, replace(scenario, evaluation=replace(
+            scenario.evaluation, timeout_s=1.0)), n_trials=2)
+        assert result.paths[0].shape[1] == 3
+    assert (tmp_path / 'c' / 'vector_field.png').is_file()
+
+
+def test_cli_demo_refuses_a_3d_scenario_before_it_starts(tmp_path, capsys):
+    assert cli.main(['demo', '--scenario', 'over_or_around', '--out', str(tmp_path / 'd')]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith('umanip: error:') and 'the ROS demo' in err and 'is 3-D' in err
+    assert not (tmp_path / 'd').exists()

@@ -86,7 +86,8 @@ def cmd_scenarios(_args):
     from umanip_ros.core.task.scenario import list_scenarios, load_scenario
     for name in list_scenarios():
         sc = load_scenario(name)
-        log(f'{name:18s} {sc.demonstrations:3d} demos, routes {", ".join(sc.route_names)}')
+        log(f'{name:24s} {sc.dims}-D {sc.demonstrations:3d} demos, routes '
+            f'{", ".join(sc.route_names)}')
     return 0
 
 
@@ -97,6 +98,7 @@ def cmd_demo(args):
     from umanip_ros.core.evaluation.results import PAPER_SCENARIOS
     from umanip_ros.core.task.scenario import load_scenario
     scenarios = [load_scenario(s) for s in (args.scenario or PAPER_SCENARIOS)]
+    demo.check_scenarios(scenarios)
     out = prepare_output(args.out, replace=args.force, hint=FORCE_HINT)
     results = demo.run(scenarios, out, n_demos=args.demos, n_trials=args.trials,
                        params=_params(args), processes=args.processes,

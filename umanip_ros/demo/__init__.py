@@ -27,9 +27,19 @@ from umanip_ros.demo.graph import DOMAIN_IDS, set_ros_environment
 from umanip_ros.demo.phases import evaluate_policies, record_and_curate
 
 
+def check_scenarios(scenarios):
+    """Raise :class:`ConfigError` for a 3-D scenario: the simulated arm holds the plane."""
+    for sc in scenarios:
+        sc.require_planar('the ROS demo (umanip demo; umanip demo --offline runs 3-D ones)')
+
+
 def run(scenarios, out, n_demos=None, n_trials=None, params=None, processes=True,
         domain_id=None, record_rtf=4.0, eval_rtf=0.0, log=print, progress=None):
-    """Run the demo on ``scenarios`` (Scenario objects); returns the ``results.json`` dict."""
+    """Run the demo on ``scenarios`` (Scenario objects); returns the ``results.json`` dict.
+
+    Planar scenarios only (:func:`check_scenarios`).
+    """
+    check_scenarios(scenarios)
     params = params or CurationParams()
     domain = set_ros_environment(domain_id)
     opts = SimpleNamespace(processes=processes, record_rtf=record_rtf, eval_rtf=eval_rtf)
@@ -68,4 +78,4 @@ def run(scenarios, out, n_demos=None, n_trials=None, params=None, processes=True
     return results
 
 
-__all__ = ['run', 'set_ros_environment', 'DOMAIN_IDS']
+__all__ = ['check_scenarios', 'run', 'set_ros_environment', 'DOMAIN_IDS']

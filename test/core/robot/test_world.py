@@ -266,6 +266,12 @@ def test_from_scenario_builds_its_obstacles_in_metres(make_sim):
         sim.close()
 
 
+def test_a_3d_scenario_is_refused():
+    with pytest.raises(ConfigError, match=r"'over_or_around' is 3-D .*; the simulator "
+                                          r'\(IiwaWorld, iiwa_sim\) supports planar'):
+        IiwaWorld.from_scenario('over_or_around')
+
+
 def test_bad_arguments_raise(make_sim):
     with pytest.raises(ConfigError, match='control_period'):
         IiwaWorld(time_step=0.003, control_period=0.01)

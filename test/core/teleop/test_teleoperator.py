@@ -111,6 +111,13 @@ def make_cycle(**kwargs):
     return cycle, lines
 
 
+def test_the_cycle_refuses_a_3d_scenario():
+    # It steers on the flange's (x, y) and resets the arm through the planar simulator.
+    with pytest.raises(ConfigError, match=r"'over_or_around' is 3-D .*; the scripted teacher "
+                                          'on a robot'):
+        op.scripted_cycle(load_scenario('over_or_around'))
+
+
 def test_cycle_resets_through_the_simulator_then_waits_for_the_pose():
     cycle, lines = make_cycle(simulator='/sim', settle_timeout=5.0)
     assert cycle.status(0)['state'] == op.STATE_IDLE and cycle.status(MS) is None

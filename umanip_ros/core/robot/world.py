@@ -115,8 +115,10 @@ def obstacles_from_scenario(scenario):
     """The obstacles of a :class:`umanip_ros.core.task.scenario.Scenario` in metres.
 
     Boxes stay boxes and circles become upright cylinders; the order is the scenario's, so
-    ``obstacle_<i>`` in a :class:`Contact` is the scenario's ``obstacles[i]``.
+    ``obstacle_<i>`` in a :class:`Contact` is the scenario's ``obstacles[i]``.  A 3-D scenario
+    is refused with a :class:`ConfigError`: the world holds the flange on the plane.
     """
+    scenario.require_planar('the simulator (IiwaWorld, iiwa_sim)')
     result = []
     for i, ob in enumerate(scenario.obstacles):
         center = tuple(float(c) for c in scenario.to_plane(ob.center))

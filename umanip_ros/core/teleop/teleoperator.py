@@ -338,8 +338,10 @@ def scripted_cycle(scenario, seed=None, demonstrations=None, mouse=None, hand=No
 
     Its steering is a :class:`ScriptedTeacher` (``seed``, ``demonstrations`` per block of the
     route plan; None: the scenario's), its hand an :class:`Operator` (options ``hand``) on a
-    :class:`spacenav.SpaceMouse` (options ``mouse``); ``cycle`` goes to the cycle.
+    :class:`spacenav.SpaceMouse` (options ``mouse``); ``cycle`` goes to the cycle.  The cycle
+    steers on the flange's (x, y): a 3-D scenario is refused with a :class:`ConfigError`.
     """
+    scenario.require_planar('the scripted teacher on a robot (scripted_teacher)')
     teacher = ScriptedTeacher(scenario, seed=seed, n_demonstrations=demonstrations)
     device = spacenav.SpaceMouse(seed=[teacher.seed, STREAM_MOUSE], **(mouse or {}))
     return DemonstrationCycle(Operator(teacher, device, **(hand or {})),
