@@ -129,6 +129,7 @@ def test_yaml_matches_declared_defaults(ros_graph, declared_defaults):
     ({'rate_hz': 300.0}, 'rate_hz'),
     ({'real_time_factor': 2.0}, 'real_time_factor'),
     ({'scenario': 'no_such_scenario'}, 'no_such_scenario'),
+    ({'scenario': 'over_or_around'}, r'is 3-D .*; the simulator'),
     ({'start_xy': [3.0, 0.0]}, 'start_xy'),
     ({'max_linear': -1.0}, 'max_linear'),
 ])

@@ -140,6 +140,7 @@ def test_yaml_matches_declared_defaults(ros_graph, declared_defaults):
     ({'static_period': 0.01}, 'static_period'),
     ({'demonstrations': -1}, 'demonstrations'),
     ({'scenario': 'no_such_scenario'}, 'no_such_scenario'),
+    ({'scenario': 'over_or_around'}, r'is 3-D .*; the scripted teacher'),
 ])
 def test_bad_configuration_raises(ros_graph, params, name):
     graph = ros_graph()
