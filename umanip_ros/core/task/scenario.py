@@ -253,17 +253,17 @@ class Scenario:
     def to_plane(self, points):
         """Normalised (..., 2) (u, v) or (..., 3) (u, v, w) -> metres (x, y) or (x, y, z) in
         ``lbr_link_0``."""
-        p = _points(points, 'points', (2, 3))
+        p = _points(points)
         return self.plane.origin[:p.shape[-1]] + self.plane.scale * p
 
     def from_plane(self, points):
         """Metres (..., 2) or (..., 3) in ``lbr_link_0`` -> normalised, the same length."""
-        p = _points(points, 'points', (2, 3))
+        p = _points(points)
         return (p - self.plane.origin[:p.shape[-1]]) / self.plane.scale
 
     def to_plane3(self, points):
         """Normalised (..., 2) or (..., 3) -> (..., 3) metres; (u, v) at the plane's height."""
-        p = _points(points, 'points', (2, 3))
+        p = _points(points)
         if p.shape[-1] == 3:
             return self.to_plane(p)
         xy = self.to_plane(p)
@@ -424,11 +424,10 @@ class Scenario:
         }
 
 
-def _points(a, what, lengths):
+def _points(a):
     a = np.asarray(a, dtype=np.float64)
-    if a.ndim == 0 or a.shape[-1] not in lengths:
-        raise ConfigError(f'{what} must have shape (..., {" or ".join(map(str, lengths))}), '
-                          f'got {a.shape}')
+    if a.ndim == 0 or a.shape[-1] not in (2, 3):
+        raise ConfigError(f'points must have shape (..., 2 or 3), got {a.shape}')
     return a
 
 
