@@ -1,10 +1,15 @@
 """Small torch building blocks shared by the uncertainty estimator and the policies.
 
 Training runs a fixed budget of minibatch steps instead of epochs, so that the cost of a fit is
-bounded whatever the number of samples (10 demonstrations or a million samples).
+bounded whatever the number of samples (10 demonstrations or a million samples).  The optimiser
+is Adam with a cosine learning-rate schedule, written here in a few lines of torch's foreach
+operations rather than taken from ``torch.optim``: the first ``torch.optim`` optimiser a process
+builds imports ``torch._dynamo``, over a second of start-up that a curation of a few seconds
+cannot afford, and the foreach update is also cheaper per step for these small networks.
 """
 
 import contextlib
+import math
 import time
 
 import numpy as np
@@ -46,6 +51,41 @@ def seed_everything(random_state):
     return g
 
 
+class Adam:
+    """Adam (Kingma and Ba) over a list of parameters, its learning rate given at every step."""
+
+    def __init__(self, params, betas=(0.9, 0.999), eps=1e-8):
+        self.params = list(params)
+        self.beta1, self.beta2 = betas
+        self.eps = eps
+        self.m = [torch.zeros_like(p) for p in self.params]
+        self.v = [torch.zeros_like(p) for p in self.params]
+        self.t = 0
+
+    def zero_grad(self):
+        for p in self.params:
+            p.grad = None
+
+    @torch.no_grad()
+    def step(self, lr):
+        self.t += 1
+        grads = [p.grad for p in self.params]
+        torch._foreach_lerp_(self.m, grads, 1.0 - self.beta1)
+        torch._foreach_mul_(self.v, self.beta2)
+        torch._foreach_addcmul_(self.v, grads, grads, value=1.0 - self.beta2)
+        denom = torch._foreach_sqrt(self.v)
+        torch._foreach_div_(denom, math.sqrt(1.0 - self.beta2 ** self.t))
+        torch._foreach_add_(denom, self.eps)
+        torch._foreach_addcdiv_(self.params, self.m, denom,
+                                value=-lr / (1.0 - self.beta1 ** self.t))
+
+
+def cosine_lr(lr, step, steps, floor=0.05):
+    """The learning rate at ``step`` of ``steps``: cosine from ``lr`` down to ``floor * lr``."""
+    low = lr * floor
+    return low + 0.5 * (lr - low) * (1.0 + math.cos(math.pi * step / max(steps, 1)))
+
+
 def train(params, loss_fn, tensors, steps, batch_size=512, lr=3e-3, generator=None,
           progress=None, label='training'):
     """Minimise ``loss_fn(*batch)`` over minibatches drawn from ``tensors`` for ``steps`` steps.
@@ -66,9 +106,7 @@ def train(params, loss_fn, tensors, steps, batch_size=512, lr=3e-3, generator=No
     float
         The mean loss over the last tenth of the steps.
     """
-    params = list(params)
-    opt = torch.optim.Adam(params, lr=lr)
-    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(steps, 1), eta_min=lr * 0.05)
+    opt = Adam(params)
     n = len(tensors[0])
     batch_size = min(batch_size, n)
     report_every = max(steps // 10, 1)
@@ -79,10 +117,9 @@ def train(params, loss_fn, tensors, steps, batch_size=512, lr=3e-3, generator=No
         for step in range(steps):
             idx = torch.randint(0, n, (batch_size,), generator=generator)
             loss = loss_fn(*(t[idx] for t in tensors))
-            opt.zero_grad(set_to_none=True)
+            opt.zero_grad()
             loss.backward()
-            opt.step()
-            sched.step()
+            opt.step(cosine_lr(lr, step, steps))
             if step >= tail_from:
                 tail.append(loss.item())
             if progress is not None and ((step + 1) % report_every == 0 or step + 1 == steps):
