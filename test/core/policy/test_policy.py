@@ -47,7 +47,8 @@ def torch_actions(policy, states):
 @pytest.fixture(scope='module')
 def bc_rotation():
     states, actions = rotation_data(2000, seed=0)
-    return BCPolicy(steps=1500, random_state=0).fit(
+    # No state noise: this measures how exactly the network fits and the numpy pass matches.
+    return BCPolicy(steps=1500, random_state=0, state_noise=0.0).fit(
         states, actions, state_names=('x', 'y'), action_names=('vx', 'vy'))
 
 
@@ -191,7 +192,7 @@ def test_save_load_round_trip(bc_rotation, bimodal_policies, tmp_path):
         assert loaded.train_loss_ == policy.train_loss_
         assert type(policy).load(path).kind == policy.kind
     config = json.loads((tmp_path / '0' / 'nested' / 'policy' / 'config.json').read_text())
-    assert config['kind'] == 'bc' and config['format_version'] == 1
+    assert config['kind'] == 'bc' and config['format_version'] == 2
     assert config['state_names'] == ['x', 'y'] and config['action_names'] == ['vx', 'vy']
     assert config['hyperparameters']['hidden'] == [64, 64]
     assert 'progress' not in config['hyperparameters']
@@ -358,3 +359,37 @@ def test_unfitted_policy_refuses_to_predict_or_save(tmp_path):
         with pytest.raises(UmanipError, match='not fitted'):
             policy.save(tmp_path / 'p')
     assert not (tmp_path / 'p').exists()
+
+
+def test_correction_pulls_a_drifted_state_back_onto_the_path():
+    # An L-shaped path: along x at y = 0, then up along y at x = 0.4, at constant speed.  A state
+    # 2 cm beside the first leg should be steered back toward it, and only with the correction.
+    rng = np.random.default_rng(3)
+    t = np.linspace(0.0, 0.4, 200)
+    leg1 = np.stack([t, np.zeros_like(t)], 1)
+    leg2 = np.stack([np.full_like(t, 0.4), t], 1)
+    states = np.tile(np.concatenate([leg1, leg2]), (5, 1))
+    states = states + rng.normal(0.0, 0.002, states.shape)
+    actions = np.tile(np.concatenate([np.tile([0.05, 0.0], (200, 1)),
+                                      np.tile([0.0, 0.05], (200, 1))]), (5, 1))
+    names = dict(state_names=('x', 'y'), action_names=('vx', 'vy'))
+    pulled = BCPolicy(random_state=0).fit(states, actions, **names)
+    plain = BCPolicy(random_state=0, correction=0.0).fit(states, actions, **names)
+    off = np.array([[0.15, 0.02], [0.15, -0.02]])
+    vy = pulled.predict(off)[:, 1]
+    assert vy[0] < -0.005 and vy[1] > 0.005
+    assert np.abs(plain.predict(off)[:, 1]).max() < np.abs(vy).min()
+    # Without names nothing pairs a position with its velocity: no correction.
+    unnamed = BCPolicy(random_state=0).fit(states, actions)
+    np.testing.assert_allclose(unnamed.predict(off), plain.predict(off), atol=1e-6)
+
+
+def test_a_format_1_policy_still_loads(tmp_path, bc_rotation):
+    path = bc_rotation.save(tmp_path / 'p')
+    config = json.loads((tmp_path / 'p' / 'config.json').read_text())
+    config['format_version'] = 1
+    del config['hyperparameters']['correction']
+    (tmp_path / 'p' / 'config.json').write_text(json.dumps(config))
+    loaded = load_policy(path)
+    assert loaded.correction == 0.0
+    np.testing.assert_array_equal(loaded.predict(np.zeros(2)), bc_rotation.predict(np.zeros(2)))

@@ -32,14 +32,14 @@ def train_mdn(session, params, out_dir, progress=None):
     """The mixture-density policy on the raw demonstrations of ``session``.
 
     Saved in ``out_dir/policy_mdn``; ``params`` (CurationParams) give the state and action
-    fields, the training steps and the seed.
+    fields and the seed.  The mixture keeps its own step budget: ``policy_steps`` is sized for
+    the BC policy, which converges faster.
     """
     dataset = bag_reader.read_dataset([session], tuple(params.state_names),
                                       tuple(params.action_names))
-    policy = MDNPolicy(steps=params.policy_steps, random_state=params.random_state,
-                       progress=progress).fit(dataset.states, dataset.actions,
-                                              state_names=dataset.state_names,
-                                              action_names=dataset.action_names)
+    policy = MDNPolicy(random_state=params.random_state, progress=progress).fit(
+        dataset.states, dataset.actions, state_names=dataset.state_names,
+        action_names=dataset.action_names)
     policy.save(Path(out_dir) / 'policy_mdn')
     return policy
 

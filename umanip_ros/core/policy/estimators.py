@@ -53,6 +53,7 @@ class _Policy:
             raise ConfigError(f'{type(self).__name__}: random_state must be an integer or None, '
                               f'got {self.random_state!r}')
         checks.non_negative(self.state_noise, 'state_noise', owner=owner)
+        checks.non_negative(self.correction, 'correction', owner=owner)
         if self.progress is not None and not callable(self.progress):
             raise ConfigError(f'{type(self).__name__}: progress must be callable or None, '
                               f'got {self.progress!r}')
@@ -111,13 +112,19 @@ class _Policy:
                    nets.to_tensor(self.action_normalizer_.transform(actions)))
         loss_fn = self._loss_fn(model)
         if self.state_noise > 0:
-            # Noise on the input states (not on the actions): the policy also sees states a
-            # little off the demonstrated paths and learns to keep acting there like the
-            # teacher nearby, instead of extrapolating once a rollout drifts off the data.
+            # Noise on the input states: the policy also sees states a little off the
+            # demonstrated paths and learns to act there like the teacher nearby.  With
+            # ``correction`` it also learns to come back: a state moved by d (a position) gets
+            # the teacher's action minus correction * d on that position's velocity, so a
+            # rollout that drifted sideways is pulled back onto the demonstrated path instead
+            # of carrying its offset into the next turn.  A velocity policy without it has
+            # nothing that corrects a drift.
             clean_loss, noise = loss_fn, float(self.state_noise)
+            pull = nets.to_tensor(self._pull_matrix())
 
             def loss_fn(s, a):
-                return clean_loss(s + noise * torch.randn(s.shape, generator=generator), a)
+                d = noise * torch.randn(s.shape, generator=generator)
+                return clean_loss(s + d, a - d @ pull)
         self.train_loss_ = nets.train(model.parameters(), loss_fn, tensors, int(self.steps),
                                       batch_size=int(self.batch_size), lr=float(self.lr),
                                       generator=generator, progress=self.progress,
@@ -128,6 +135,21 @@ class _Policy:
             weights = {k: v.detach().cpu().numpy().copy() for k, v in model.state_dict().items()}
         self._set_weights(weights)
         return self
+
+    def _pull_matrix(self):
+        """(ds, da), normalised units: the correction of each action for a unit state offset.
+
+        Only a position and its own velocity pair up (``x`` with ``vx``, by the field names);
+        without names, or for any other column, nothing is corrected.
+        """
+        pull = np.zeros((self.n_features_in_, self.n_actions_))
+        names_s, names_a = self.state_names_ or (), self.action_names_ or ()
+        for i, name in enumerate(names_s):
+            if 'v' + name in names_a:
+                j = names_a.index('v' + name)
+                pull[i, j] = (self.correction * self.state_normalizer_.scale[i]
+                              / self.action_normalizer_.scale[j])
+        return pull
 
     # -- the numpy forward pass ---------------------------------------------------------------
 
@@ -220,6 +242,11 @@ class BCPolicy(_Policy):
     state_noise : float
         Standard deviation of the Gaussian noise added to the normalised input states during
         training (states span [-1, 1]); 0 turns it off.
+    correction : float
+        Gain (1/s) of the pull back onto the demonstrated path learned from the noisy states:
+        a position off by d gets its velocity label changed by ``-correction * d``.  It pairs
+        a state column with an action column by name (``x`` with ``vx``), so it needs
+        ``state_names`` and ``action_names``; 0 turns it off.
 
     Attributes
     ----------
@@ -238,12 +265,13 @@ class BCPolicy(_Policy):
 
     kind = 'bc'
     _param_names = ('hidden', 'steps', 'batch_size', 'lr', 'random_state', 'progress',
-                    'state_noise')
+                    'state_noise', 'correction')
     _label = 'BC policy'
 
-    def __init__(self, hidden=(64, 64), steps=3000, batch_size=256, lr=3e-3, random_state=0,
-                 progress=None, state_noise=0.03):
+    def __init__(self, hidden=(64, 64), steps=1000, batch_size=256, lr=0.01, random_state=0,
+                 progress=None, state_noise=0.05, correction=1.0):
         self.state_noise = state_noise
+        self.correction = correction
         self.hidden = hidden
         self.steps = steps
         self.batch_size = batch_size
@@ -286,7 +314,7 @@ class MDNPolicy(_Policy):
         Floor on each component's standard deviation in normalised action units (softplus plus
         this floor): teleoperation holds a velocity constant for long stretches, and without a
         floor the likelihood would reward collapsing a component onto those repeated values.
-    hidden, steps, batch_size, lr, random_state, progress
+    hidden, steps, batch_size, lr, random_state, progress, state_noise, correction
         As for :class:`BCPolicy`.
 
     Attributes
@@ -296,12 +324,14 @@ class MDNPolicy(_Policy):
 
     kind = 'mdn'
     _param_names = ('n_components', 'hidden', 'steps', 'batch_size', 'lr', 'random_state',
-                    'progress', 'min_scale', 'state_noise')
+                    'progress', 'min_scale', 'state_noise', 'correction')
     _label = 'MDN policy'
 
     def __init__(self, n_components=5, hidden=(64, 64), steps=3000, batch_size=256, lr=3e-3,
-                 random_state=0, progress=None, min_scale=1e-2, state_noise=0.03):
+                 random_state=0, progress=None, min_scale=1e-2, state_noise=0.03,
+                 correction=1.0):
         self.state_noise = state_noise
+        self.correction = correction
         self.n_components = n_components
         self.hidden = hidden
         self.steps = steps

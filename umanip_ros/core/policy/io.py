@@ -17,7 +17,10 @@ from umanip_ros.core.errors import ConfigError, DataError
 from umanip_ros.core.policy.estimators import BCPolicy, check_names, MDNPolicy
 from umanip_ros.core.policy.normalize import Normalizer
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+#: Format 1 had no ``correction`` hyperparameter (such policies were trained without it); it
+#: only matters for training, so format 1 files still load.
+READ_VERSIONS = (1, 2)
 CONFIG_FILE = 'config.json'
 WEIGHTS_FILE = 'weights.safetensors'
 
@@ -125,9 +128,9 @@ def _policy_from_config(config, config_path):
     if not isinstance(config, dict):
         raise bad(f'expected a JSON object, got {type(config).__name__}')
     version = config.get('format_version')
-    if version != FORMAT_VERSION:
+    if isinstance(version, bool) or version not in READ_VERSIONS:
         raise bad(f'format_version is {version!r}, this version of umanip_ros reads '
-                  f'{FORMAT_VERSION}')
+                  f'{list(READ_VERSIONS)}')
     kind = config.get('kind')
     kinds = {cls.kind: cls for cls in (BCPolicy, MDNPolicy)}
     if kind not in kinds:
@@ -137,13 +140,13 @@ def _policy_from_config(config, config_path):
     if not isinstance(params, dict):
         raise bad('hyperparameters must be a JSON object')
     # progress is a callable of the session that trained, never saved.
-    saved = set(cls._param_names) - {'progress'}
+    saved = set(cls._param_names) - {'progress'} - ({'correction'} if version == 1 else set())
     if set(params) != saved:
         raise bad(f'hyperparameters for kind {kind!r} must be exactly {sorted(saved)}, got '
                   f'{sorted(params)}')
     if isinstance(params.get('hidden'), list):
         params = dict(params, hidden=tuple(params['hidden']))
-    policy = cls(**params)
+    policy = cls(**({'correction': 0.0} if version == 1 else {}), **params)
     try:
         policy._check_params()
     except ConfigError as e:
