@@ -5,7 +5,8 @@ curator:
     bag_path: ''          # bag or session folder to curate (inside data_root)
     output_dir: ''        # where curated bags, report, plots and policy go (inside data_root)
     data_root: ''         # paths outside it are refused
-    tau: 0.4              # uncertainty threshold
+    tau: 0.0              # uncertainty threshold; 0: adapt to the data (tau_factor x noise floor)
+    tau_factor: 4.0       # an adapted tau is this many times the median uncertainty
     m: 6.0                # DBSCAN radius = m * eps
     r: 0.1                # radius of the kept action choice around a_s
     bandwidth: 0.15       # Gaussian KDE bandwidth
@@ -15,5 +16,5 @@ curator:
     random_state: 0
     state_names: [x, y]
     action_names: [vx, vy]
-    uncertainty_steps: 1500
-    policy_steps: 3000
+    uncertainty_steps: 800
+    policy_steps: 1000

@@ -40,7 +40,7 @@ def test_cli_generate_and_curate(tmp_path, capsys):
     assert cli.main(['curate', str(tmp_path / 's'), '--out', str(tmp_path / 'c'),
                      '--variant', 'paper']) == 0
     out = capsys.readouterr()
-    assert 'conflict cluster' in out.out and 'steps' in out.err   # progress is shown
+    assert 'conflict(s) resolved' in out.out and 'steps' in out.err   # progress is shown
     assert json.loads((tmp_path / 'c' / 'report.json').read_text())['parameters'][
         'variant'] == 'paper'
 

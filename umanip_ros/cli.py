@@ -49,7 +49,7 @@ def log(line):
 
 def _params(args):
     values = CurationParams().to_dict()
-    for name in ('tau', 'm', 'r', 'bandwidth', 'variant'):
+    for name in ('tau', 'tau_factor', 'm', 'r', 'bandwidth', 'variant'):
         if getattr(args, name, None) is not None:
             values[name] = getattr(args, name)
     if getattr(args, 'seed', None) is not None:
@@ -72,8 +72,8 @@ def cmd_curate(args):
     summary = curate(args.inputs, args.out, _params(args), progress=ProgressPrinter(), log=log,
                      source=_source(args))
     c = summary['counts']
-    log(f'{c["conflict_clusters"]} conflict cluster(s), removed {c["removed"]} of '
-        f'{c["samples"]} samples in {summary["durations"]["total_s"]:.1f} s')
+    log(f'{c["resolved"]} conflict(s) resolved, {c["unresolved"]} unresolved; removed '
+        f'{c["removed"]} of {c["samples"]} samples in {summary["durations"]["total_s"]:.1f} s')
     log(f'report: {Path(args.out) / "report.json"}')
     return 0
 
@@ -167,8 +167,8 @@ def build_parser():
     sub = parser.add_subparsers(dest='command', required=True)
 
     def curation_options(p):
-        for name in ('tau', 'm', 'r', 'bandwidth'):
-            p.add_argument(f'--{name}', type=float,
+        for name in ('tau', 'tau_factor', 'm', 'r', 'bandwidth'):
+            p.add_argument(f'--{name.replace("_", "-")}', type=float, dest=name,
                            help=f'{DESCRIPTIONS[name]} (default {_default(name)})')
         p.add_argument('--variant', choices=VARIANTS,
                        help=f'{DESCRIPTIONS["variant"]} (default {_default("variant")})')

@@ -4,7 +4,7 @@ import pytest
 import yaml
 
 from umanip_ros.core import paths
-from umanip_ros.core.curation.params import CurationParams
+from umanip_ros.core.curation.params import PAPER_TAU, CurationParams
 from umanip_ros.core.errors import ConfigError
 
 
@@ -18,7 +18,8 @@ def test_curator_yaml_matches_the_dataclass_defaults():
 
 def test_paper_defaults():
     p = CurationParams()
-    assert (p.tau, p.m, p.r, p.bandwidth, p.min_samples) == (0.4, 6.0, 0.1, 0.15, 3)
+    assert (p.m, p.r, p.bandwidth, p.min_samples) == (6.0, 0.1, 0.15, 3)
+    assert p.tau == 0.0 and PAPER_TAU == 0.4      # tau adapts unless set; the paper's is 0.4
 
 
 @pytest.mark.parametrize('values, name', [({'tau': -1}, 'tau'), ({'m': 'six'}, 'm'),

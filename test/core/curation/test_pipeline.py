@@ -44,10 +44,12 @@ def test_curate_writes_everything_and_leaves_the_input_alone(session, tmp_path):
     assert counts['demonstrations'] == 6
     assert counts['kept'] + counts['removed'] == counts['samples']
     assert sum(d['removed'] for d in report['removed_per_demonstration']) == counts['removed']
-    assert report['parameters']['tau'] == 0.4
+    assert report['parameters']['tau'] == 0.0       # adapt to the data
+    assert 0 < report['tau'] == pytest.approx(max(4 * report['noise_floor'], 0.15 ** 2))
     for name in ('uncertainty.png', 'clusters.png', 'vector_field.png'):
         assert (out / name).stat().st_size > 10_000
-    assert len(list(out.glob('density_cluster_*.png'))) == counts['conflict_clusters']
+    decided = counts['resolved'] + counts['unresolved']
+    assert decided >= 1 and len(list(out.glob('density_cluster_*.png'))) == decided
 
     kept = bag_reader.read_dataset([out / 'bags'])
     assert len(kept) == counts['kept']

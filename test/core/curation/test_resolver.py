@@ -1,16 +1,28 @@
-"""Each step of the conflict resolution, and the ConflictResolver estimator."""
+"""Each step of the conflict resolution, the ConflictResolver estimator, and its failure modes."""
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from umanip_ros.core.curation.resolver import (
-    ConflictResolver, branch_span, cluster_uncertain, episode_choices, find_action_choices,
-    mean_nn_distance, outside_choice, select_uncertain, visit_order,
+    NO_CHOICE, RESOLVED, ConflictResolver, cluster_uncertain, find_action_choices,
+    mean_nn_distance, outside_choice, select_uncertain,
 )
 from umanip_ros.core.errors import ConfigError, DataError
 
-FAST = dict(mean_steps=600, variance_steps=600)
+FAST = dict(uncertainty_steps=600)
 
+
+def rejected(res):
+    return sorted({e for c in res.clusters_ for e in c.rejected_episodes})
+
+
+def whole(res, episodes):
+    """The demonstrations kept from their start to their end."""
+    return [int(k) for k in np.unique(episodes) if res.keep_[episodes == k].all()]
+
+
+# ----------------------------------------------------------------------------- the steps
 
 def test_tau_selects_samples_strictly_above_it():
     np.testing.assert_array_equal(select_uncertain([0.1, 0.4, 0.41, 2.0], 0.4),
@@ -69,62 +81,46 @@ def test_removal_takes_actions_farther_than_r_from_the_choice():
                                   [False, False, True, True])
 
 
-def test_each_demonstration_takes_the_choice_it_leaves_the_region_with():
-    # 4 arrives with choice 1 and leaves with 0; 7 leaves with 1; 9 has one sample.
-    assignment = np.array([1, 1, 1, 1, 0, 0, 0, 1, 1, 0, 1, 1, 1])
-    member_eps = np.array([4, 4, 4, 4, 4, 4, 7, 7, 7, 7, 7, 7, 9])
-    assert episode_choices(assignment, member_eps) == {4: 0, 7: 1, 9: 1}
-    # with every sample voting, 4 would count as choice 1
-    assert episode_choices(assignment, member_eps, exit_fraction=1.0)[4] == 1
+# ----------------------------------------------------------------------------- the estimator
 
-
-def test_clusters_are_decided_in_the_order_the_demonstrations_reach_them():
-    episodes = np.repeat([0, 1], 10)
-    labels = np.full(20, -1)
-    labels[[7, 8, 17, 18]] = 0      # late in both demonstrations
-    labels[[1, 2, 11]] = 1          # early
-    assert visit_order(labels, episodes) == [1, 0]
-
-
-def test_branch_runs_until_the_demonstration_rejoins():
-    in_cluster = np.array([0, 0, 1, 1, 0, 0, 0, 0, 0, 0, 0, 0], bool)
-    agrees = np.array([1, 0, 0, 0, 0, 1, 0, 1, 1, 1, 1, 1], bool)
-    # back to the last agreeing sample (0), forward past the lone agreement at 5 to the run at 7.
-    np.testing.assert_array_equal(branch_span(in_cluster, agrees, run=3), np.arange(1, 7))
-    never = np.zeros(12, bool)
-    np.testing.assert_array_equal(branch_span(in_cluster, never, run=3), np.arange(0, 12))
-
-
-def test_consistent_demonstrations_give_no_cluster(make_fork_demos):
+def test_consistent_demonstrations_give_no_conflict(make_fork_demos):
     s, a, e, _ = make_fork_demos(n_demos=6, sides=[1] * 6)
     res = ConflictResolver(**FAST).fit(s, a, e)
-    assert res.clusters_ == [] and res.keep_.all() and res.labels_.max() == -1
+    assert res.keep_.all() and not res.resolved_ and not res.unresolved_
+    assert len(res.passes_) == 1
 
 
 @pytest.mark.parametrize('variant', ['paper', 'consistent'])
 def test_one_obstacle_gives_one_conflict_cluster(make_fork_demos, variant):
-    s, a, e, sides = make_fork_demos(n_demos=8, sides=[1, 1, -1, 1, -1, 1, -1, 1],
-                                     spread=0.2, dt=0.01)
+    sides = np.array([1, 1, -1, 1, -1, 1, -1, 1])
+    s, a, e, _ = make_fork_demos(n_demos=8, sides=sides, spread=0.2, dt=0.01)
     res = ConflictResolver(variant=variant, **FAST).fit(s, a, e)
-    first = [c for c in res.conflict_clusters_ if c.pass_index == 0]
     # eps over all samples measures the recording rate, so the paper's radius may split the
-    # region in two; the between-demonstration eps of the default variant keeps it whole.
-    assert len(first) == 1 if variant == 'consistent' else len(first) >= 1
+    # region in two; the between-demonstration eps of the default variant keeps it whole (its
+    # other clusters are the turns at the waypoints, where every demonstration turns alike).
+    if variant == 'consistent':
+        first = [c for c in res.resolved_ if c.pass_index == 0]
+        assert len(first) == 1
+        assert all(c.status == NO_CHOICE for c in res.conflict_clusters_ if c not in first)
+    else:
+        first = [c for c in res.conflict_clusters_ if c.pass_index == 0]
+        assert len(first) >= 1
     cluster = max(first, key=lambda c: len(c.members))
     assert cluster.n_choices == 2
-    # five demonstrations pass above: the densest action points up-left.
+    # five demonstrations pass above: the kept action points up-left.
     assert cluster.chosen_action[1] > 0.2 and cluster.chosen_action[0] < -0.2
     removed = ~res.keep_
     if variant == 'paper':
+        assert res.tau_ == 0.4
         assert np.all(res.labels_[removed] >= 0)          # only inside clusters
     else:
         below = np.isin(e, np.flatnonzero(sides == -1))
-        rejected = sorted(x for c in res.conflict_clusters_ for x in c.rejected_episodes)
-        assert rejected == np.flatnonzero(sides == -1).tolist()
+        assert rejected(res) == np.flatnonzero(sides == -1).tolist()
         assert not removed[~below].any()                  # the kept choice loses nothing
         # a rejected demonstration loses its branch: everything where it is below the axis.
         assert removed[below & (s[:, 1] < -0.15)].all()
-        assert res.passes_[-1]['conflicts'] == 0
+        assert cluster.status == RESOLVED and cluster.votes.tolist()[:2] == [5, 3]
+        assert res.passes_[-1]['removed'] == 0
 
 
 def test_decisions_are_invariant_to_per_axis_scaling(make_fork_demos):
@@ -134,12 +130,24 @@ def test_decisions_are_invariant_to_per_axis_scaling(make_fork_demos):
     np.testing.assert_array_equal(base.keep_, scaled.keep_)
     np.testing.assert_array_equal(base.labels_, scaled.labels_)
     np.testing.assert_array_equal(base.uncertain_, scaled.uncertain_)
+    assert base.tau_ == scaled.tau_
     np.testing.assert_allclose(base.clusters_[0].chosen_action * [0.05, 11.0],
                                scaled.clusters_[0].chosen_action, rtol=1e-6)
 
 
-@pytest.mark.parametrize('kwargs', [dict(tau=0), dict(m=-1), dict(r='x'), dict(bandwidth=np.nan),
-                                    dict(variant='greedy'), dict(min_samples=0)])
+def test_rows_in_any_order_give_the_same_decisions(make_fork_demos):
+    s, a, e, _ = make_fork_demos(n_demos=6, sides=[1, -1, 1, -1, 1, 1])
+    base = ConflictResolver(**FAST).fit(s, a, e)
+    # Demonstrations interleaved (time order within each kept): decisions map back row by row.
+    order = np.r_[np.flatnonzero(e % 2 == 0), np.flatnonzero(e % 2 == 1)]
+    shuffled = ConflictResolver(**FAST).fit(s[order], a[order], e[order])
+    np.testing.assert_array_equal(base.keep_[order], shuffled.keep_)
+    np.testing.assert_array_equal(base.uncertainty_[order], shuffled.uncertainty_)
+
+
+@pytest.mark.parametrize('kwargs', [dict(tau=-1), dict(m=-1), dict(r='x'), dict(bandwidth=np.nan),
+                                    dict(variant='greedy'), dict(min_samples=0),
+                                    dict(tau_factor=0), dict(smoothing=-0.5)])
 def test_bad_parameters_are_named(kwargs, make_fork_demos):
     s, a, e, _ = make_fork_demos(n_demos=2)
     with pytest.raises(ConfigError, match=list(kwargs)[0]):
@@ -158,3 +166,107 @@ def test_bad_data_is_refused():
 def test_public_import_path():
     from umanip_ros.core import ConflictResolver as exported
     assert exported is ConflictResolver
+
+
+# ----------------------------------------------------------------------------- failure modes
+
+def test_threshold_adapts_to_the_noise_floor(make_waypoint_demos):
+    # A shallow detour, then a steep climb that every demonstration shares: the climb sets the
+    # scale of vy, and the two choices of the detour differ by less than the paper's tau notices.
+    sides = [1, -1] * 4
+    s, a, e = make_waypoint_demos([[(0.4, 0.12 * k), (0.0, 0.12 * k), (-0.2, 0.0),
+                                    (-0.3, 0.9), (-0.8, 0.9)] for k in sides])
+    res = ConflictResolver(**FAST).fit(s, a, e)
+    assert res.tau_ == pytest.approx(max(4.0 * res.noise_floor_, 0.15 ** 2))
+    assert res.noise_floor_ == pytest.approx(np.median(res.uncertainty_))
+    assert res.uncertainty_.max() < 0.4 and res.tau_ < 0.4
+    assert res.resolved_ and len(rejected(res)) == 4
+    fixed = ConflictResolver(tau=0.4, **FAST).fit(s, a, e)
+    assert fixed.tau_ == 0.4 and fixed.keep_.all()        # the paper's tau sees nothing
+    assert ConflictResolver(variant='paper', **FAST).fit(s, a, e).tau_ == 0.4
+
+
+def test_two_demonstrations_per_choice_are_enough(make_waypoint_demos, around):
+    # Starting from about the same point (2 cm in plane units), two go each way.
+    for sides in ([1, -1, -1, 1], [1, -1, 1, -1]):
+        s, a, e = make_waypoint_demos([around(k) for k in sides], spread=0.02)
+        res = ConflictResolver(**FAST).fit(s, a, e)
+        assert len(res.resolved_) == 1, sides
+        assert len(rejected(res)) == 2 and len(whole(res, e)) == 2
+
+
+def test_the_majority_wins(make_waypoint_demos, around):
+    sides = [1, 1, -1, 1, 1, -1, 1, 1, -1, 1]
+    s, a, e = make_waypoint_demos([around(k) for k in sides])
+    res = ConflictResolver(**FAST).fit(s, a, e)
+    assert rejected(res) == [i for i, k in enumerate(sides) if k == -1]
+    decided = res.resolved_[0]
+    assert sorted(decided.votes[decided.votes > 0].tolist()) == [3, 7] and not decided.tie
+
+
+def test_a_tie_is_called_a_tie(make_waypoint_demos, around):
+    s, a, e = make_waypoint_demos([around(k) for k in (1, -1, 1, -1, 1, -1)])
+    res = ConflictResolver(**FAST).fit(s, a, e)
+    decided = res.resolved_[0]
+    assert decided.tie and sorted(decided.votes[decided.votes > 0].tolist()) == [3, 3]
+    assert 'a tie' in decided.summary()
+
+
+def test_a_turn_is_reported_and_nothing_is_removed(make_waypoint_demos):
+    # One route with a sharp turn: the action changes abruptly, but every demonstration turns
+    # the same way, so there is no choice to make.
+    s, a, e = make_waypoint_demos([[(0.0, 0.0), (0.6, 0.6), (-0.6, 0.9)]] * 6)
+    lines = []
+    res = ConflictResolver(log=lines.append, **FAST).fit(s, a, e)
+    assert res.keep_.all()
+    several = [c for c in res.clusters_ if c.n_choices > 1]
+    assert several and all(c.status == NO_CHOICE and 'not a choice' in c.reason
+                           for c in several)
+    assert any('not a choice' in line for line in lines)
+    assert len(res.passes_) == 1          # a pass that changes nothing is the last
+
+
+def test_decisions_at_successive_conflicts_agree(make_waypoint_demos):
+    # Two forks in a row, every combination twice: up or down past the first obstacle, meet at
+    # the origin, up or down past the second.
+    def route(first, second):
+        return [(0.55, 0.45 * first), (0.25, 0.45 * first), (0.0, 0.0),
+                (-0.25, 0.45 * second), (-0.55, 0.45 * second), (-0.9, 0.0)]
+    combos = [(1, 1), (1, -1), (-1, 1), (-1, -1)] * 2
+    s, a, e = make_waypoint_demos([route(*c) for c in combos])
+    res = ConflictResolver(**FAST).fit(s, a, e)
+    first, second = res.resolved_
+    # Those rejected at the first conflict do not vote at the second.
+    assert second.votes.sum() == len(combos) - len(first.rejected_episodes)
+    assert set(res.rejected_) == set(first.rejected_episodes) | set(second.rejected_episodes)
+    kept = whole(res, e)
+    assert kept and len({combos[k] for k in kept}) == 1   # one route from start to goal
+    assert set(kept).isdisjoint(res.rejected_)
+    # Every kept sample lies on that route: near a sample of a whole demonstration.
+    z = res.state_normalizer_.transform(s)
+    dist = cKDTree(z[np.isin(e, kept)]).query(z[res.keep_], k=1)[0]
+    assert dist.max() <= res.eps_ * res.m
+
+
+def test_a_demonstration_just_outside_the_region_follows_its_choice(make_waypoint_demos, around):
+    # Five demonstrations start together; one (index 5) starts far below them and goes the
+    # rejected way.  It never enters the uncertain region, yet it made the rejected choice.
+    s, a, e = make_waypoint_demos([around(k) for k in (1, 1, 1, -1, -1)], spread=0.02)
+    s2, a2, _ = make_waypoint_demos([around(-1)], seed=9, start=(0.9, -0.3), spread=0.0)
+    s, a, e = np.concatenate([s, s2]), np.concatenate([a, a2]), np.r_[e, np.full(len(s2), 5)]
+    res = ConflictResolver(**FAST).fit(s, a, e)
+    decided = res.resolved_[0]
+    assert 5 in decided.followers and 5 in decided.rejected_episodes
+    assert sorted(decided.votes[decided.votes > 0].tolist()) == [3, 3]
+    assert whole(res, e) == [0, 1, 2]
+
+
+def test_warm_start_continues_from_the_previous_fit(make_waypoint_demos, around):
+    s, a, e = make_waypoint_demos([around(k) for k in (1, -1, 1, -1, 1)])
+    res = ConflictResolver(warm_start=True, **FAST)
+    res.fit(s[e < 4], a[e < 4], e[e < 4])
+    first = res.network_
+    res.fit(s, a, e)
+    assert res.network_ is not first and rejected(res) == [1, 3]
+    cold = ConflictResolver(**FAST).fit(s, a, e)
+    np.testing.assert_array_equal(cold.keep_, res.keep_)

@@ -3,8 +3,9 @@
 :class:`ConflictResolver`'s defaults, the ``umanip`` command line's help and the curator node's
 declared parameters (with :data:`DESCRIPTIONS`) are read from here; ``config/curator.yaml``
 repeats the defaults as ROS parameters, and a test checks that the two agree.  The paper's values
-are tau 0.4, m 6, r 0.1 and a KDE bandwidth of 0.15.  This module imports nothing heavy (no
-torch, scikit-learn or scipy), so reading the defaults costs nothing.
+are tau 0.4, m 6, r 0.1 and a KDE bandwidth of 0.15; by default tau adapts to the data instead
+(``tau`` 0: ``tau_factor`` times the data set's noise floor, see ``resolver``).  This module
+imports nothing heavy (no torch, scikit-learn or scipy), so reading the defaults costs nothing.
 """
 
 import dataclasses
@@ -16,13 +17,16 @@ from umanip_ros.core.errors import ConfigError
 
 #: ``'consistent'`` (the default) or ``'paper'`` (exactly Algorithm 1); see ``resolver``.
 VARIANTS = ('consistent', 'paper')
+#: The paper's tau, used by ``variant='paper'`` when no tau is given.
+PAPER_TAU = 0.4
 
 
 @dataclass
 class CurationParams:
     """Everything ``umanip curate`` and the curator node let a user set."""
 
-    tau: float = 0.4
+    tau: float = 0.0
+    tau_factor: float = 4.0
     m: float = 6.0
     r: float = 0.1
     bandwidth: float = 0.15
@@ -32,12 +36,13 @@ class CurationParams:
     random_state: int = 0
     state_names: list = field(default_factory=lambda: list(DEFAULT_STATE))
     action_names: list = field(default_factory=lambda: list(DEFAULT_ACTION))
-    uncertainty_steps: int = 1500
-    policy_steps: int = 3000
+    uncertainty_steps: int = 800
+    policy_steps: int = 1000
 
     def validate(self):
         """Check every field (:mod:`umanip_ros.core.checks`); returns self."""
-        for name in ('tau', 'm', 'r', 'bandwidth'):
+        checks.non_negative(self.tau, 'tau')
+        for name in ('tau_factor', 'm', 'r', 'bandwidth'):
             checks.positive(getattr(self, name), name)
         for name in ('min_samples', 'max_passes', 'uncertainty_steps', 'policy_steps'):
             checks.integer(getattr(self, name), name)
@@ -62,7 +67,8 @@ class CurationParams:
 
 #: One line per field: the command line's help and the curator node's parameter descriptions.
 DESCRIPTIONS = {
-    'tau': 'uncertainty threshold',
+    'tau': 'uncertainty threshold; 0 adapts it to the data (tau_factor x the noise floor)',
+    'tau_factor': 'an adapted tau is this many times the median uncertainty',
     'm': 'DBSCAN radius = m * eps',
     'r': 'radius of the kept action choice around a_s',
     'bandwidth': 'Gaussian KDE bandwidth',

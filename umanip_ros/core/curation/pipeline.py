@@ -69,16 +69,15 @@ def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True,
     out = prepare_output(out_dir, [*paths, *bags])
 
     t = time.monotonic()
-    resolver = ConflictResolver(
-        tau=params.tau, m=params.m, r=params.r, bandwidth=params.bandwidth,
-        min_samples=params.min_samples, variant=params.variant, max_passes=params.max_passes,
-        mean_steps=params.uncertainty_steps, variance_steps=params.uncertainty_steps,
-        random_state=params.random_state, progress=progress,
-    ).fit(dataset.states, dataset.actions, dataset.episodes)
+    resolver = ConflictResolver.from_params(params, progress=progress, log=log).fit(
+        dataset.states, dataset.actions, dataset.episodes)
     durations['resolve_s'] = time.monotonic() - t
     keep = resolver.keep_
-    log(f'{len(resolver.conflict_clusters_)} conflict cluster(s); removed {int((~keep).sum())} '
+    log(f'tau {resolver.tau_:.3g} (noise floor {resolver.noise_floor_:.3g}); '
+        f'{len(resolver.resolved_)} conflict(s) resolved; removed {int((~keep).sum())} '
         f'of {len(keep)} samples')
+    for cluster in resolver.unresolved_:
+        log(f'WARNING: {cluster.summary()}')
 
     t = time.monotonic()
     curated_bags = bag_writer.write_curated(dataset, keep, out / 'bags', source.command_topic,

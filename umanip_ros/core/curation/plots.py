@@ -71,7 +71,7 @@ def plot_uncertainty(path, dataset, resolver, scenario=None):
     fig, ax = plt.subplots(figsize=(6, 5))
     draw_scenario(ax, scenario)
     sc = ax.scatter(*_xy(dataset.states), c=resolver.uncertainty_, s=3, cmap='viridis')
-    fig.colorbar(sc, ax=ax, label=f'uncertainty (tau = {resolver.tau})')
+    fig.colorbar(sc, ax=ax, label=f'uncertainty (tau = {resolver.tau_:.3g})')
     _axes(ax, dataset, 'Estimated aleatoric uncertainty')
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -80,20 +80,33 @@ def plot_uncertainty(path, dataset, resolver, scenario=None):
 
 
 def plot_clusters(path, dataset, resolver, scenario=None):
-    """Figure 5b: all samples, the conflict clusters coloured, the removed samples crossed."""
+    """Figure 5b: all samples, the clusters coloured by what became of them, the removed crossed.
+
+    Decided clusters (resolved or unresolved) get a colour and a legend entry each; the others
+    (a turn or merge, one action choice, settled earlier) are drawn in grey, labelled by status.
+    """
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 5))
     draw_scenario(ax, scenario)
     ax.scatter(*_xy(dataset.states), s=2, color='tab:red', label='all samples')
     cmap = plt.get_cmap('tab10')
-    for i, c in enumerate(resolver.conflict_clusters_):
+    decided = resolver.resolved_ + resolver.unresolved_
+    for i, c in enumerate(decided):
         ax.scatter(*_xy(dataset.states[c.members]), s=6, color=cmap((i + 4) % 10),
-                   label=f'cluster {c.label} ({len(c.members)}, pass {c.pass_index})')
+                   label=f'cluster {c.label} ({len(c.members)}, pass {c.pass_index}): '
+                         f'{c.status}')
+    others = {}
+    for c in resolver.clusters_:
+        if c not in decided:
+            others.setdefault(c.status, []).append(c.members)
+    for k, (status, members) in enumerate(sorted(others.items())):
+        ax.scatter(*_xy(dataset.states[np.concatenate(members)]), s=5,
+                   color=str(0.35 + 0.2 * k), label=f'{len(members)} cluster(s): {status}')
     removed = ~resolver.keep_
     if removed.any():
         ax.scatter(*_xy(dataset.states[removed]), s=4, marker='x', color='k', alpha=0.3,
                    label=f'removed ({int(removed.sum())})')
-    _axes(ax, dataset, 'Conflict clusters (DBSCAN)')
+    _axes(ax, dataset, f'Conflict clusters (DBSCAN), tau = {resolver.tau_:.3g}')
     ax.legend(fontsize=7, loc='best')
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -122,7 +135,13 @@ def plot_cluster_density(path, dataset, resolver, cluster):
         ax.scatter(za[:, 0], za[:, 1], s=3, color='c', alpha=0.5, label='cluster actions')
         ax.add_patch(plt.Circle(chosen[:2], resolver.r, fill=False, color='lime', lw=1.5))
         ax.plot(*chosen[:2], marker='*', ms=14, color='lime', ls='',
-                label='chosen action a_s (r circle)')
+                label='kept choice (r circle)')
+        if cluster.votes is not None:
+            modes = an.transform(cluster.modes)
+            for k, n in enumerate(cluster.votes):
+                if n:
+                    ax.annotate(f'{n} demo(s)', modes[k, :2], color='w', fontsize=8,
+                                xytext=(6, 6), textcoords='offset points')
         ax.set_ylabel(f'{dataset.action_names[1]} (normalised)')
     else:
         xs = np.linspace(za[:, 0].min() - 0.5, za[:, 0].max() + 0.5, 400)[:, None]
@@ -130,7 +149,8 @@ def plot_cluster_density(path, dataset, resolver, cluster):
         ax.axvline(chosen[0], color='g', label='chosen action a_s')
         ax.set_ylabel('density')
     ax.set_xlabel(f'{dataset.action_names[0]} (normalised)')
-    ax.set_title(f'Action density of cluster {cluster.label}: {cluster.n_choices} choices')
+    tie = ' (a tie)' if cluster.tie else ''
+    ax.set_title(f'Action density of cluster {cluster.label}: {cluster.n_choices} choices{tie}')
     ax.legend(fontsize=7, loc='upper right')
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -169,7 +189,7 @@ def plot_all(out_dir, dataset, resolver, policies, scenario=None):
     out = Path(out_dir)
     paths = [plot_uncertainty(out / 'uncertainty.png', dataset, resolver, scenario),
              plot_clusters(out / 'clusters.png', dataset, resolver, scenario)]
-    for c in resolver.conflict_clusters_:
+    for c in resolver.resolved_ + resolver.unresolved_:
         paths.append(plot_cluster_density(out / f'density_cluster_{c.label}.png', dataset,
                                           resolver, c))
     paths.append(plot_vector_fields(out / 'vector_field.png', dataset, policies,

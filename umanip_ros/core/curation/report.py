@@ -7,7 +7,7 @@ figures are :mod:`umanip_ros.core.curation.plots`.
 
 import numpy as np
 
-REPORT_VERSION = 1
+REPORT_VERSION = 2
 
 
 def build_report(inputs, params, dataset, resolver, outputs, durations):
@@ -38,12 +38,20 @@ def build_report(inputs, params, dataset, resolver, outputs, durations):
             'uncertain': int(resolver.uncertain_.sum()),
             'clusters': int(len(resolver.clusters_)),
             'conflict_clusters': int(len(resolver.conflict_clusters_)),
+            'resolved': int(len(resolver.resolved_)),
+            'unresolved': int(len(resolver.unresolved_)),
             'removed': int((~keep).sum()),
             'kept': int(keep.sum()),
         },
+        'tau': float(resolver.tau_),
+        'noise_floor': float(resolver.noise_floor_),
         'eps': float(resolver.eps_),
         'passes': resolver.passes_,
         'clusters': [c.to_dict() for c in resolver.clusters_],
+        'unresolved': [{'label': c.label, 'reason': c.reason, 'summary': c.summary()}
+                       for c in resolver.unresolved_],
+        'rejected_demonstrations': {str(e): int(lab) for e, lab in
+                                    sorted(resolver.rejected_.items())},
         'removed_per_demonstration': per_demo,
         'outputs': outputs,
         'durations': {k: round(float(v), 3) for k, v in durations.items()},
@@ -61,6 +69,9 @@ def reply_summary(summary, bag, out):
         'removed': counts['removed'],
         'kept': counts['kept'],
         'conflict_clusters': counts['conflict_clusters'],
+        'resolved': counts['resolved'],
+        'unresolved': summary['unresolved'],
+        'tau': summary['tau'],
         'clusters': summary['clusters'],
         'removed_per_demonstration': summary['removed_per_demonstration'],
         'policy': summary['outputs']['policy'],

@@ -1,6 +1,7 @@
 """Conflict resolution for demonstrations with equivalent action choices (paper, Algorithm 1).
 
-The pipeline, every step of which is a function below and tested on its own:
+The steps, each a function below (or in :mod:`~umanip_ros.core.curation.decisions`) tested on
+its own:
 
 1. ``AleatoricUncertainty`` gives each sample an uncertainty (Frobenius norm of the variances).
 2. ``select_uncertain``: the samples above ``tau``.
@@ -10,13 +11,37 @@ The pipeline, every step of which is a function below and tested on its own:
 5. ``find_action_choices``: a Gaussian KDE (``bandwidth``) over a cluster's actions; its modes are
    the action choices and the densest mode is the chosen action a_s.
 6. Removal.  ``variant='paper'`` removes, inside each cluster with more than one choice, the
-   samples whose action is farther than ``r`` from a_s: exactly Algorithm 1.  The default
-   ``variant='consistent'`` decides per demonstration instead (a demonstration takes the choice
-   most of its cluster samples took), removes a rejected demonstration's whole branch through
-   the conflict region until it rejoins the kept demonstrations (``branch_span``), and repeats
-   detection on what is kept until no conflict cluster remains.  The literal algorithm leaves the
-   rejected choice's samples just outside the small uncertain cluster in the data, and a policy
-   cloned from them still averages; see the README's benchmark.
+   samples whose action is farther than ``r`` from a_s: exactly Algorithm 1, with the paper's
+   tau = 0.4 unless one is given.
+
+The default ``variant='consistent'`` keeps the steps and changes what they are measured against
+and how a cluster is decided:
+
+- **tau relative to the data.**  With ``tau`` unset, the threshold is ``tau_factor`` times the
+  noise floor, the median uncertainty of the data set (most samples are where the teacher was
+  consistent, so the median is the uncertainty that noise alone gives), and never below
+  ``bandwidth**2`` (two action choices closer than about twice the bandwidth are one mode of
+  the KDE: less uncertainty than that cannot be told from one choice).  A fixed tau in
+  normalised units fires or not depending on how far apart the choices of one data set happen
+  to be; a conflict is uncertainty well above what the rest of the same data set shows.
+- **Uncertainty at the policy's resolution.**  The mean branch is trained on states jittered
+  by ``smoothing`` times the DBSCAN radius (see :mod:`.uncertainty`), so that demonstrations that
+  take different choices a few centimetres apart show as a conflict even when there are only
+  two of each.
+- **eps between demonstrations**, so that the radius measures how densely the demonstrations
+  cover the space, not the recording rate.
+- **Demonstration-level decisions** (:mod:`.decisions`): each demonstration takes one choice per
+  conflict, the choice most demonstrations took is kept (a tie goes to the choice whose
+  demonstrations hold the most samples, then to a_s), a demonstration rejected at one conflict
+  does not vote at a later one, and conflicts are decided in the order the demonstrations reach
+  them.  The demonstrations never rejected form the backbone and are kept whole; of the others
+  only what agrees with the backbone is kept.  At least one demonstration is therefore kept from
+  its start to its end, and every kept sample lies on the route the backbone takes.
+- **Every cluster accounted for.**  Each cluster ends with a ``status``: ``resolved`` (samples
+  removed), ``no choice`` (several actions, but every demonstration leaves the region the same
+  way: a turn or a merge, not a choice), ``unresolved`` (with the reason), ``single choice`` or
+  ``settled`` (an earlier decision removed what conflicted).  Detection repeats on the kept data
+  until a pass removes nothing.
 
 All of it runs on internally normalised data (states onto [-1, 1], actions so that their 99th
 percentile magnitude is 1 per axis), so that tau, m, r and bandwidth keep the paper's meaning for
@@ -31,9 +56,17 @@ from sklearn.cluster import DBSCAN
 from sklearn.neighbors import KernelDensity
 
 from umanip_ros.core import checks
-from umanip_ros.core.curation.params import DEFAULTS, VARIANTS
+from umanip_ros.core.curation import decisions
+from umanip_ros.core.curation.params import DEFAULTS, PAPER_TAU, VARIANTS
 from umanip_ros.core.curation.uncertainty import AleatoricUncertainty
 from umanip_ros.core.policy.normalize import Normalizer, check_xy
+
+#: ``ConflictCluster.status`` values.
+RESOLVED = 'resolved'            # a choice was kept and the other choices' samples removed
+UNRESOLVED = 'unresolved'        # the demonstrations disagree here, but nothing was removed
+NO_CHOICE = 'no choice'          # several actions, but every demonstration leaves the same way
+SINGLE_CHOICE = 'single choice'  # the KDE found one action choice: nothing conflicts
+SETTLED = 'settled'              # an earlier decision already removed what conflicted here
 
 
 @dataclass
@@ -54,28 +87,64 @@ class ActionChoices:
 
 @dataclass
 class ConflictCluster:
-    """One cluster found by DBSCAN, with the decision taken in it."""
+    """One cluster found by DBSCAN, with the decision taken in it.
+
+    ``votes[k]`` is how many demonstrations (not rejected before) took choice ``k`` (an index
+    into ``modes``); ``choice_of`` maps every demonstration that passed to its choice,
+    ``followers`` those of them that passed just outside the region.  Actions and ``center`` are
+    in the caller's units.
+    """
 
     label: int
     pass_index: int
     members: np.ndarray                  # indices into the fitted samples
     n_choices: int
-    chosen_action: np.ndarray            # a_s in the caller's action units
+    chosen_action: np.ndarray            # the kept choice's action (a_s in the paper variant)
     modes: np.ndarray                    # (k, da), caller's units, densest first
-    mode_counts: np.ndarray              # (k,)
+    mode_counts: np.ndarray              # (k,) samples per mode
+    center: np.ndarray = None            # mean state of the members
+    status: str = ''
+    reason: str = ''
     removed: int = 0
     rejected_episodes: list = field(default_factory=list)
+    choice_of: dict = field(default_factory=dict)
+    followers: list = field(default_factory=list)
+    votes: np.ndarray = None
+    kept_choice: int = None
+    tie: bool = False
 
     @property
     def is_conflict(self):
+        """Algorithm 1's condition: 3 or more samples and more than one action choice."""
         return len(self.members) >= 3 and self.n_choices > 1
+
+    def summary(self):
+        """One line for the log."""
+        line = (f'cluster {self.label} (pass {self.pass_index}, {len(self.members)} samples '
+                f'around {np.round(self.center, 3).tolist()}, {self.n_choices} action '
+                f'choice(s)): {self.status}')
+        if self.votes is not None:
+            votes = ' against '.join(str(v) for v in sorted(self.votes[self.votes > 0],
+                                                            reverse=True))
+            line += f'; demonstrations per choice {votes}' + (' (a tie)' if self.tie else '')
+        if self.removed:
+            line += (f'; removed {self.removed} samples of demonstrations '
+                     f'{self.rejected_episodes}')
+        return line + (f': {self.reason}' if self.reason else '')
 
     def to_dict(self):
         return {
             'label': int(self.label), 'pass': int(self.pass_index), 'size': int(len(self.members)),
+            'center': None if self.center is None else self.center.tolist(),
             'n_choices': int(self.n_choices), 'conflict': bool(self.is_conflict),
+            'status': self.status, 'reason': self.reason,
             'chosen_action': self.chosen_action.tolist(), 'modes': self.modes.tolist(),
-            'mode_counts': self.mode_counts.astype(int).tolist(), 'removed': int(self.removed),
+            'mode_counts': self.mode_counts.astype(int).tolist(),
+            'votes': None if self.votes is None else self.votes.astype(int).tolist(),
+            'kept_choice': self.kept_choice, 'tie': bool(self.tie),
+            'choice_of': {str(e): int(c) for e, c in sorted(self.choice_of.items())},
+            'followers': [int(e) for e in self.followers],
+            'removed': int(self.removed),
             'rejected_episodes': [int(e) for e in self.rejected_episodes],
         }
 
@@ -182,83 +251,6 @@ def outside_choice(actions, chosen, r):
     return np.linalg.norm(np.asarray(actions) - chosen, axis=1) > r
 
 
-def episode_choices(assignment, member_episodes, exit_fraction=1 / 3):
-    """The choice of each demonstration in a conflict region: the mode it leaves the region with.
-
-    ``assignment`` and ``member_episodes`` are in time order within each demonstration.  Only
-    the last ``exit_fraction`` of a demonstration's samples in the region vote: where routes
-    meet and part again (between two obstacles), the way a demonstration came in is the
-    previous choice, and the way it goes out is the choice made here.
-    """
-    choices = {}
-    for e in np.unique(member_episodes):
-        mine = assignment[member_episodes == e]
-        tail = mine[len(mine) - max(1, int(np.ceil(len(mine) * exit_fraction))):]
-        choices[int(e)] = int(np.bincount(tail).argmax())
-    return choices
-
-
-def visit_order(labels, episodes):
-    """Cluster labels sorted by when the demonstrations reach them (median phase in [0, 1])."""
-    phase = np.zeros(len(labels))
-    for e in np.unique(episodes):
-        rows = np.flatnonzero(episodes == e)
-        phase[rows] = np.linspace(0.0, 1.0, len(rows)) if len(rows) > 1 else 0.0
-    found = [lab for lab in range(labels.max() + 1) if np.any(labels == lab)]
-    return sorted(found, key=lambda lab: (float(np.median(phase[labels == lab])), lab))
-
-
-def branch_span(in_cluster, agrees, run=5):
-    """Positions (in time order) of one rejected demonstration to remove.
-
-    The branch starts where the demonstration last agreed with the kept demonstrations before it
-    entered the cluster, and ends where it agrees with them again for ``run`` samples in a row
-    after leaving the cluster (the branches have rejoined); if they never rejoin, the rest of
-    the demonstration goes.
-
-    Parameters
-    ----------
-    in_cluster : (T,) bool
-        The demonstration's samples that are members of the cluster.
-    agrees : (T,) bool
-        Whether each sample is close, in state and action, to a kept demonstration.
-    """
-    pos = np.flatnonzero(in_cluster)
-    n = len(in_cluster)
-    first, last = int(pos[0]), int(pos[-1])
-    start = first
-    while start > 0 and not agrees[start - 1]:
-        start -= 1
-    end = last + 1
-    streak = 0
-    while end + streak < n:
-        if agrees[end + streak]:
-            streak += 1
-            if streak >= run:
-                break
-        else:
-            end += streak + 1
-            streak = 0
-    return np.arange(start, min(end, n))
-
-
-def agreement(states, actions, tree, ref_actions, radius, tol):
-    """Whether each sample has kept neighbours within ``radius`` with a mean action within tol.
-
-    ``tree`` is a ``cKDTree`` over the kept samples' states, ``ref_actions`` their actions.
-    """
-    if tree is None or tree.n == 0:
-        return np.zeros(len(states), dtype=bool)
-    k = min(8, tree.n)
-    dist, idx = tree.query(states, k=k, distance_upper_bound=radius)
-    dist, idx = dist.reshape(len(states), k), idx.reshape(len(states), k)
-    found = np.isfinite(dist)
-    n_found = found.sum(axis=1)
-    safe = np.where(found, idx, 0)
-    mean = (ref_actions[safe] * found[..., None]).sum(axis=1) / np.maximum(n_found, 1)[:, None]
-    return (n_found > 0) & (np.linalg.norm(actions - mean, axis=1) <= tol)
-
-
 # ----------------------------------------------------------------------------- the estimator
 
 class ConflictResolver:
@@ -266,12 +258,14 @@ class ConflictResolver:
 
     Parameters
     ----------
-    tau : float
-        Uncertainty threshold (normalised action units squared).
+    tau : float or None
+        Uncertainty threshold (normalised action units squared); None or 0 adapts it to the
+        data (``tau_factor`` times the noise floor; the paper variant then uses 0.4).
     m : float
         DBSCAN radius as a multiple of eps.
     r : float
-        Radius around the chosen action a_s of the kept action choice.
+        Radius around a_s of the kept action choice (paper variant); ``3 r`` is the action
+        distance under which two samples agree (default variant, unless ``rejoin_tol``).
     bandwidth : float
         Gaussian KDE bandwidth in the normalised action space.
     min_samples : int
@@ -281,21 +275,38 @@ class ConflictResolver:
         docstring.
     max_passes : int
         Most detection passes of the consistent variant.
+    tau_factor : float
+        How many times the noise floor an adapted tau is.
+    smoothing : float
+        Noise on the uncertainty's mean branch, as a multiple of the DBSCAN radius (consistent
+        variant; the paper variant trains on the exact states).
     rejoin_tol : float or None
-        Action distance (normalised) under which a rejected demonstration agrees with the kept
-        ones again; default ``3 * r``.
-    hidden, mean_steps, variance_steps, batch_size, lr
-        Passed to ``AleatoricUncertainty``.
+        Action distance (normalised) under which two samples agree; default ``3 * r``.
+    hidden, uncertainty_steps, batch_size, lr
+        Passed to ``AleatoricUncertainty`` (``uncertainty_steps`` for each branch).
+    refine_steps : int or None
+        Steps of each branch when training continues from the previous pass's networks (or, with
+        ``warm_start``, from the previous fit's); default a third of ``uncertainty_steps``.
+    warm_start : bool
+        Start the first pass from the networks of the previous call to :meth:`fit` (the same
+        state and action dimensions): curating a session again after one more demonstration
+        costs a fraction of the first curation.
     random_state : int
     progress : callable, optional
         ``progress(label, step, steps, loss, eta_s)`` during training.
+    log : callable, optional
+        ``log(line)``: one line per cluster and per pass.
 
     Attributes
     ----------
+    tau_ : float
+        The threshold used.
+    noise_floor_ : float
+        Median first-pass uncertainty (what an adapted tau is measured against).
     uncertainty_ : (N,) float
         First-pass uncertainty of every sample.
     uncertain_ : (N,) bool
-        ``uncertainty_ > tau``.
+        ``uncertainty_ > tau_``.
     labels_ : (N,) int
         Cluster of each sample (unique over passes), -1 outside every cluster.
     keep_ : (N,) bool
@@ -304,16 +315,21 @@ class ConflictResolver:
     eps_ : float
         Mean nearest-neighbour distance (normalised state units).
     passes_ : list of dict
-        Per pass: samples, uncertain, clusters, conflicts, removed.
+        Per pass: samples, uncertain, clusters, conflicts, resolved, removed.
+    rejected_ : dict
+        Demonstration -> label of the cluster that first rejected it (default variant).
     state_normalizer_, action_normalizer_ : Normalizer
+    network_ : SplitNetwork
+        The first pass's uncertainty networks (what ``warm_start`` starts from).
     """
 
-    def __init__(self, tau=DEFAULTS.tau, m=DEFAULTS.m, r=DEFAULTS.r,
+    def __init__(self, tau=DEFAULTS.tau or None, m=DEFAULTS.m, r=DEFAULTS.r,
                  bandwidth=DEFAULTS.bandwidth, min_samples=DEFAULTS.min_samples,
-                 variant=DEFAULTS.variant, max_passes=DEFAULTS.max_passes, rejoin_tol=None,
-                 hidden=(64, 64), mean_steps=DEFAULTS.uncertainty_steps,
-                 variance_steps=DEFAULTS.uncertainty_steps, batch_size=512, lr=3e-3,
-                 random_state=DEFAULTS.random_state, progress=None):
+                 variant=DEFAULTS.variant, max_passes=DEFAULTS.max_passes,
+                 tau_factor=DEFAULTS.tau_factor, smoothing=1.0, rejoin_tol=None,
+                 hidden=(64, 64), uncertainty_steps=DEFAULTS.uncertainty_steps, batch_size=256,
+                 lr=0.02, refine_steps=None, warm_start=False,
+                 random_state=DEFAULTS.random_state, progress=None, log=None):
         self.tau = tau
         self.m = m
         self.r = r
@@ -321,55 +337,115 @@ class ConflictResolver:
         self.min_samples = min_samples
         self.variant = variant
         self.max_passes = max_passes
+        self.tau_factor = tau_factor
+        self.smoothing = smoothing
         self.rejoin_tol = rejoin_tol
         self.hidden = hidden
-        self.mean_steps = mean_steps
-        self.variance_steps = variance_steps
+        self.uncertainty_steps = uncertainty_steps
         self.batch_size = batch_size
         self.lr = lr
+        self.refine_steps = refine_steps
+        self.warm_start = warm_start
         self.random_state = random_state
         self.progress = progress
+        self.log = log
+
+    @classmethod
+    def from_params(cls, params, **kwargs):
+        """A resolver set up from :class:`CurationParams` (``kwargs``: the other arguments)."""
+        return cls(tau=params.tau or None, m=params.m, r=params.r, bandwidth=params.bandwidth,
+                   min_samples=params.min_samples, variant=params.variant,
+                   max_passes=params.max_passes, tau_factor=params.tau_factor,
+                   uncertainty_steps=params.uncertainty_steps,
+                   random_state=params.random_state, **kwargs)
 
     def _check_params(self):
-        for name in ('tau', 'm', 'r', 'bandwidth'):
+        for name in ('m', 'r', 'bandwidth', 'tau_factor', 'lr'):
             checks.positive(getattr(self, name), name)
-        checks.integer(self.min_samples, 'min_samples')
+        if self.tau is not None:
+            checks.non_negative(self.tau, 'tau')
+        checks.non_negative(self.smoothing, 'smoothing')
+        for name in ('min_samples', 'max_passes', 'uncertainty_steps', 'batch_size'):
+            checks.integer(getattr(self, name), name)
+        if self.refine_steps is not None:
+            checks.integer(self.refine_steps, 'refine_steps')
+        if self.rejoin_tol is not None:
+            checks.positive(self.rejoin_tol, 'rejoin_tol')
         checks.one_of(self.variant, 'variant', VARIANTS)
+
+    def threshold(self, uncertainty):
+        """The tau for a data set whose first-pass uncertainty is ``uncertainty``."""
+        if self.tau:
+            return float(self.tau)
+        if self.variant == 'paper':
+            return PAPER_TAU
+        return max(self.tau_factor * float(np.median(uncertainty)), self.bandwidth ** 2)
 
     def fit(self, states, actions, episodes=None):
         """Find the conflicts in (states, actions) and decide what to keep; returns self."""
         self._check_params()
         states, actions, episodes = check_xy(states, actions, episodes)
+        # The decisions walk each demonstration in time order: group the rows by demonstration
+        # (stable, so time order within one is kept) and undo it for the outputs.
+        order = np.arange(len(states)) if episodes is None else \
+            np.argsort(episodes, kind='stable')
         self.state_normalizer_ = Normalizer.fit_range(states)
         self.action_normalizer_ = Normalizer.fit_maxabs(actions)
-        zs = _quantize(self.state_normalizer_.transform(states))
-        za = _quantize(self.action_normalizer_.transform(actions))
-        consistent = self.variant == 'consistent' and episodes is not None
-        n = len(zs)
+        zs = _quantize(self.state_normalizer_.transform(states[order]))
+        za = _quantize(self.action_normalizer_.transform(actions[order]))
+        ep = None if episodes is None else episodes[order]
+        keep, labels, u = self._fit_sorted(zs, za, ep)
+        back = np.empty_like(order)
+        back[order] = np.arange(len(order))
+        self.keep_, self.labels_, self.uncertainty_ = keep[back], labels[back], u[back]
+        for c in self.clusters_:
+            c.members = np.sort(order[c.members])
+        self.uncertain_ = select_uncertain(self.uncertainty_, self.tau_)
+        return self
 
+    def _fit_sorted(self, zs, za, episodes):
+        paper = self.variant == 'paper'
+        consistent = not paper and episodes is not None
+        n = len(zs)
         self.eps_ = mean_nn_distance(zs, episodes if consistent else None)
         radius = self.eps_ * self.m
         keep = np.ones(n, dtype=bool)
         labels = np.full(n, -1, dtype=np.int64)
-        self.clusters_, self.passes_ = [], []
-        passes = self.max_passes if self.variant == 'consistent' else 1
-        for p in range(passes):
+        self.clusters_, self.passes_, self.rejected_ = [], [], {}
+        steps = self.uncertainty_steps
+        refine = self.refine_steps or max(steps // 3, 1)
+        previous = getattr(self, 'network_', None) if self.warm_start else None
+        if previous is not None and (previous.mean[0].in_features != zs.shape[1]
+                                     or previous.mean[-1].out_features != za.shape[1]):
+            previous = None
+        first_u = None
+        for p in range(1 if paper else self.max_passes):
             idx = np.flatnonzero(keep)
             if len(idx) < self.min_samples:
                 break
             estimator = AleatoricUncertainty(
-                self.hidden, self.mean_steps, self.variance_steps, self.batch_size, self.lr,
-                None if self.random_state is None else self.random_state + p, self.progress)
-            u = estimator.fit(zs[idx], za[idx]).uncertainty(zs[idx])
+                self.hidden, refine if previous is not None else steps,
+                refine if previous is not None else steps, self.batch_size, self.lr,
+                smoothing=0.0 if paper else self.smoothing * radius,
+                random_state=None if self.random_state is None else self.random_state + p,
+                progress=self.progress)
+            u = estimator.fit(zs[idx], za[idx], init=previous).uncertainty(zs[idx])
+            previous = estimator.network_
             if p == 0:
-                self.uncertainty_ = u
-            uncertain = select_uncertain(u, self.tau)
+                self.network_ = estimator.network_
+                first_u = u
+                self.noise_floor_ = float(np.median(u))
+                self.tau_ = self.threshold(u)
+            uncertain = select_uncertain(u, self.tau_)
             local = cluster_uncertain(zs[idx], uncertain, radius, self.min_samples)
+            if consistent:
+                local = decisions.merge_overlapping(zs[idx], local, 2.0 * radius)
             removed_before = int(np.sum(~keep))
-            conflicts = 0
+            first = len(self.clusters_)
             # Earlier decisions change later conflicts (which side of the first obstacle decides
             # where the demonstrations arrive at the second), so decide in the order visited.
-            order = visit_order(local, episodes[idx]) if consistent else range(local.max() + 1)
+            order = decisions.visit_order(local, episodes[idx]) if consistent else \
+                range(local.max() + 1)
             for lab in order:
                 members = idx[local == lab]
                 cluster = self._decide(len(self.clusters_), p, members, za, zs, keep,
@@ -377,70 +453,116 @@ class ConflictResolver:
                 fresh = members[labels[members] == -1]
                 labels[fresh] = cluster.label
                 self.clusters_.append(cluster)
-                conflicts += cluster.is_conflict
+                self._say(cluster.summary())
+            removed = int(np.sum(~keep)) - removed_before
+            mine = self.clusters_[first:]
             self.passes_.append({'pass': p, 'samples': int(len(idx)),
-                                 'uncertain': int(uncertain.sum()),
-                                 'clusters': int(local.max() + 1), 'conflicts': int(conflicts),
-                                 'removed': int(np.sum(~keep)) - removed_before})
-            if conflicts == 0:
+                                 'uncertain': int(uncertain.sum()), 'clusters': len(mine),
+                                 'conflicts': sum(c.is_conflict for c in mine),
+                                 'resolved': sum(c.status == RESOLVED for c in mine),
+                                 'removed': removed})
+            self._say(f'pass {p}: {int(uncertain.sum())} of {len(idx)} samples above tau '
+                      f'{self.tau_:.3g}, {len(mine)} cluster(s), removed {removed}')
+            if removed == 0:
                 break
-        self.uncertain_ = select_uncertain(self.uncertainty_, self.tau)
-        self.labels_ = labels
-        self.keep_ = keep
-        return self
+        return keep, labels, first_u
+
+    def _say(self, line):
+        if self.log is not None:
+            self.log(line)
+
+    def _tol(self):
+        return 3.0 * self.r if self.rejoin_tol is None else float(self.rejoin_tol)
 
     def _decide(self, label, pass_index, members, za, zs, keep, episodes, radius):
         """Find a cluster's action choices and remove the rejected ones from ``keep``."""
-        # A decision taken earlier in this pass may already have removed some members.
+        # A decision taken earlier may already have removed some members.
         live = members[keep[members]]
-        a_n = self.action_normalizer_
+        center = self.state_normalizer_.inverse(zs[members].mean(axis=0))
         if len(live) < self.min_samples:
             return ConflictCluster(label, pass_index, members, 0, np.full(za.shape[1], np.nan),
-                                   np.zeros((0, za.shape[1])), np.zeros(0, dtype=np.int64))
+                                   np.zeros((0, za.shape[1])), np.zeros(0, dtype=np.int64),
+                                   center=center, status=SETTLED,
+                                   reason='an earlier decision removed its samples')
+        a_n = self.action_normalizer_
         choices = find_action_choices(za[live], self.bandwidth, self.min_samples,
                                       random_state=self.random_state)
         cluster = ConflictCluster(label, pass_index, members, choices.n_choices,
                                   a_n.inverse(choices.chosen), a_n.inverse(choices.modes),
-                                  choices.counts)
+                                  choices.counts, center=center)
         if not cluster.is_conflict:
+            cluster.status, cluster.reason = SINGLE_CHOICE, ''
             return cluster
-        members = live
         if episodes is None:
-            drop = members[outside_choice(za[members], choices.chosen, self.r)]
-        else:
-            drop = self._reject_branches(members, cluster, choices, za, zs, keep, episodes,
-                                         radius)
-        cluster.removed = int(np.sum(keep[drop]))
-        keep[drop] = False
+            drop = live[outside_choice(za[live], choices.chosen, self.r)]
+            cluster.removed = int(np.sum(keep[drop]))
+            keep[drop] = False
+            cluster.status = RESOLVED if cluster.removed else UNRESOLVED
+            if not cluster.removed:
+                cluster.reason = f'no sample of it is farther than r = {self.r:g} from a_s'
+            return cluster
+        self._decide_by_demonstration(cluster, live, choices, za, zs, keep, episodes, radius)
         return cluster
 
-    def _reject_branches(self, members, cluster, choices, za, zs, keep, episodes, radius):
-        # The conflict region is the cluster dilated by the DBSCAN radius: a demonstration that
-        # passes right beside the uncertain samples took part in the same decision.
-        kept = np.flatnonzero(keep)
-        near = cKDTree(zs[members]).query(zs[kept], k=1, distance_upper_bound=radius)[0]
-        region = kept[np.isfinite(near)]
-        sq = ((za[region, None, :] - choices.modes[None]) ** 2).sum(-1)
-        assignment = np.argmin(sq, axis=1)
-        chosen_by = episode_choices(assignment, episodes[region])
-        rejected = sorted(e for e, c in chosen_by.items() if c != 0)
-        accepted = [e for e, c in chosen_by.items() if c == 0]
-        cluster.rejected_episodes = rejected
-        ref = keep & np.isin(episodes, accepted)
-        tree = cKDTree(zs[ref]) if ref.any() else None
-        tol = 3.0 * self.r if self.rejoin_tol is None else self.rejoin_tol
-        kept_rows = np.flatnonzero(keep & np.isin(episodes, rejected))
-        drop = []
-        for e in rejected:
-            rows = kept_rows[episodes[kept_rows] == e]
-            agrees = agreement(zs[rows], za[rows], tree, za[ref], radius, tol)
-            span = branch_span(np.isin(rows, region), agrees)
-            drop.append(rows[span])
-        return np.concatenate(drop) if drop else np.zeros(0, dtype=np.int64)
+    def _decide_by_demonstration(self, cluster, live, choices, za, zs, keep, episodes, radius):
+        tol = self._tol()
+        region = decisions.region_of(zs, live, np.flatnonzero(keep), radius)
+        supported = np.flatnonzero(choices.counts >= self.min_samples)
+        # Two modes that agree (closer than the agreement tolerance) are one choice: each mode
+        # stands for the densest supported mode it agrees with.
+        same = {k: next(j for j in supported
+                        if np.linalg.norm(choices.modes[k] - choices.modes[j]) <= tol or j == k)
+                for k in supported}
+        sq = ((za[region, None, :] - choices.modes[supported][None]) ** 2).sum(-1)
+        taken = decisions.exit_choices(np.argmin(sq, axis=1), episodes[region])
+        taken = {e: int(same[supported[c]]) for e, c in taken.items()}
+        if len(set(taken.values())) < 2:
+            cluster.choice_of = taken
+            cluster.status = NO_CHOICE
+            cluster.reason = ('every demonstration leaves the region with the same action: '
+                              'a turn or a merge, not a choice')
+            return
+        followers = decisions.follower_choices(zs, za, episodes, keep, taken, radius, tol)
+        taken.update(followers)
+        cluster.choice_of, cluster.followers = taken, sorted(followers)
+        # A demonstration rejected at an earlier conflict does not vote again; if every one that
+        # passes here was rejected before, they all vote.
+        voters = [e for e in taken if e not in self.rejected_] or list(taken)
+        votes = np.bincount([taken[e] for e in voters], minlength=len(choices.modes))
+        tied = np.flatnonzero(votes == votes.max())
+        # A tie goes to the choice whose demonstrations hold the most samples (so that the
+        # least is removed), then to the densest (modes are densest first).
+        held = {c: int(np.sum(keep & np.isin(episodes, [e for e in voters if taken[e] == c])))
+                for c in tied}
+        chosen = int(max(tied, key=lambda c: (held[c], -c)))
+        cluster.votes, cluster.kept_choice, cluster.tie = votes, chosen, len(tied) > 1
+        cluster.chosen_action = self.action_normalizer_.inverse(choices.modes[chosen])
+        cluster.rejected_episodes = sorted(e for e, c in taken.items() if c != chosen)
+        for e in cluster.rejected_episodes:
+            self.rejected_.setdefault(e, cluster.label)
+        drop = decisions.sweep(zs, za, episodes, keep, self.rejected_, radius, tol)
+        cluster.removed = int(len(drop))
+        if cluster.removed:
+            cluster.status = RESOLVED
+        else:
+            cluster.status = SETTLED
+            cluster.reason = ('the demonstrations it rejects had nothing left here: an earlier '
+                              'decision removed their branch')
 
     @property
     def conflict_clusters_(self):
+        """Clusters that meet Algorithm 1's condition (3+ samples, 2+ action choices)."""
         return [c for c in self.clusters_ if c.is_conflict]
+
+    @property
+    def resolved_(self):
+        """Clusters whose decision removed samples."""
+        return [c for c in self.clusters_ if c.status == RESOLVED]
+
+    @property
+    def unresolved_(self):
+        """Clusters where the demonstrations disagree but nothing was removed (with a reason)."""
+        return [c for c in self.clusters_ if c.status == UNRESOLVED]
 
 
 def _quantize(z):

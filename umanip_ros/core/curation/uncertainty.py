@@ -6,6 +6,13 @@ predicted variance is positive, and is trained with the Gaussian negative log-li
 frozen mean.  Training the halves one after the other is what the paper does for speed and
 stability; both converge to the same mean.  The per-dimension variances form a diagonal
 covariance whose Frobenius norm is the scalar uncertainty of a sample.
+
+``smoothing`` adds Gaussian noise of that standard deviation to the states the mean branch is
+trained on, so that it learns the mean action of a neighbourhood rather than of each path: two
+demonstrations a few centimetres apart that act differently are one state with two actions to a
+policy trained on them, and the variance branch, trained on the exact states, sees the
+difference as uncertainty.  Without it a network tells such paths apart as soon as they are
+distinguishable, and a conflict between few demonstrations stays invisible.
 """
 
 import numpy as np
@@ -48,6 +55,9 @@ class AleatoricUncertainty:
         Minibatch steps for the MSE phase and the NLL phase.
     batch_size : int
     lr : float
+    smoothing : float
+        Standard deviation of the noise on the mean branch's training states (normalised state
+        units); 0 trains on the exact states, as the paper does.
     random_state : int
     progress : callable, optional
         Passed to ``nets.train``.
@@ -62,7 +72,8 @@ class AleatoricUncertainty:
     """
 
     def __init__(self, hidden=(64, 64), mean_steps=1500, variance_steps=1500, batch_size=512,
-                 lr=3e-3, random_state=0, progress=None):
+                 lr=3e-3, smoothing=0.0, random_state=0, progress=None):
+        self.smoothing = smoothing
         self.hidden = hidden
         self.mean_steps = mean_steps
         self.variance_steps = variance_steps
@@ -71,16 +82,30 @@ class AleatoricUncertainty:
         self.random_state = random_state
         self.progress = progress
 
-    def fit(self, states, actions):
+    def fit(self, states, actions, init=None):
+        """Train both branches on (states, actions); returns self.
+
+        ``init``, a :class:`SplitNetwork` of the same shape (an earlier fit's ``network_``),
+        is where training starts instead of a fresh initialisation: a warm start, which needs
+        fewer steps when the data changed little.
+        """
         states, actions, _ = check_xy(states, actions)
         gen = nets.seed_everything(self.random_state)
         net = SplitNetwork(states.shape[1], actions.shape[1], tuple(self.hidden))
+        if init is not None:
+            net.load_state_dict(init.state_dict())
         x, y = nets.to_tensor(states), nets.to_tensor(actions)
 
         mse = nn.MSELoss()
-        self.mse_ = nets.train(net.mean.parameters(), lambda xb, yb: mse(net.mean(xb), yb),
-                               (x, y), self.mean_steps, self.batch_size, self.lr, gen,
-                               self.progress, 'uncertainty: mean head (MSE)')
+        noise = float(self.smoothing)
+
+        def mean_loss(xb, yb):
+            if noise > 0:
+                xb = xb + noise * torch.randn(xb.shape, generator=gen)
+            return mse(net.mean(xb), yb)
+        self.mse_ = nets.train(net.mean.parameters(), mean_loss, (x, y), self.mean_steps,
+                               self.batch_size, self.lr, gen, self.progress,
+                               'uncertainty: mean head (MSE)')
         for p in net.mean.parameters():
             p.requires_grad_(False)
         with torch.no_grad():
