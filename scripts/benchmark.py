@@ -6,8 +6,11 @@ own.  The samples are scripted-teacher demonstrations of the one-obstacle scenar
 samples each, conflicting near the start), so the numbers include real conflict clusters.
 "Curation" is what the curator does after reading the bags: uncertainty estimation, clustering,
 KDE, removal (all passes of the default variant) and retraining the BC policy on what is kept.
-A separate row times the whole job on 10 demonstrations from bags on disk (read, curate, write
-the curated bags, train both policies, plots, report).
+Further rows: the whole ``umanip curate`` command on 10 demonstrations from bags on disk, as a
+user runs it (a new process: start-up, imports, reading, curating, writing the curated bags,
+both policies, plots, report), by wall clock; one more demonstration added to a curated session
+with ``warm_start`` (what the live feedback of the coach pays per demonstration); and the
+inference time of one policy step.
 
 Usage: ``python scripts/benchmark.py [--sizes 1000 10000 100000 1000000] [--json FILE]``
 """
@@ -43,7 +46,8 @@ def run_size(n, variant):
     t0 = time.perf_counter()
     res = ConflictResolver(variant=variant).fit(s, a, e)
     t1 = time.perf_counter()
-    BCPolicy().fit(s[res.keep_], a[res.keep_])
+    BCPolicy().fit(s[res.keep_], a[res.keep_], state_names=('x', 'y'),
+                   action_names=('vx', 'vy'))
     t2 = time.perf_counter()
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     return {'samples': int(len(s)), 'demonstrations': int(e.max() + 1), 'variant': variant,
@@ -55,19 +59,38 @@ def run_size(n, variant):
 
 def run_pipeline():
     from umanip_ros.core.evaluation.experiment import write_demonstration_bags
-    from umanip_ros.core.curation.pipeline import curate
     from umanip_ros.core.task.scenario import load_scenario
     from umanip_ros.core.teleop.teacher import generate_demonstrations
     scenario = load_scenario('one_obstacle')
     with tempfile.TemporaryDirectory() as tmp:
-        write_demonstration_bags(generate_demonstrations(scenario, n=10), scenario,
-                                 os.path.join(tmp, 'session'))
+        session, out = os.path.join(tmp, 'session'), os.path.join(tmp, 'out')
+        write_demonstration_bags(generate_demonstrations(scenario, n=10), scenario, session)
         t0 = time.perf_counter()
-        summary = curate([os.path.join(tmp, 'session')], os.path.join(tmp, 'out'))
+        subprocess.run([sys.executable, '-m', 'umanip_ros.cli', 'curate', session, '--out', out],
+                       check=True, capture_output=True)
         total = time.perf_counter() - t0
-    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    return {'samples': summary['counts']['samples'], 'total_s': round(total, 2),
-            'durations': summary['durations'], 'peak_mb': round(peak_mb)}
+        with open(os.path.join(out, 'report.json')) as f:
+            report = json.load(f)
+    return {'samples': report['counts']['samples'], 'wall_s': round(total, 2),
+            'durations': report['durations']}
+
+
+def run_warm():
+    from umanip_ros.core.curation.resolver import ConflictResolver
+    s, a, e = synthetic(10000)
+    last = e.max()
+    resolver = ConflictResolver(warm_start=True)
+    t0 = time.perf_counter()
+    resolver.fit(s[e < last], a[e < last], e[e < last])
+    t1 = time.perf_counter()
+    resolver.fit(s, a, e)
+    t2 = time.perf_counter()
+    cold = ConflictResolver().fit(s, a, e)
+    t3 = time.perf_counter()
+    return {'samples': int(len(s)), 'demonstrations': int(last + 1),
+            'first_s': round(t1 - t0, 2), 'one_more_warm_s': round(t2 - t1, 2),
+            'one_more_cold_s': round(t3 - t2, 2),
+            'same_decisions': bool((cold.keep_ == resolver.keep_).all())}
 
 
 def latency():
@@ -87,7 +110,7 @@ def latency():
 def child(kind, arg):
     result = {'size': lambda: run_size(int(arg), 'consistent'),
               'paper': lambda: run_size(int(arg), 'paper'),
-              'pipeline': run_pipeline, 'latency': latency}[kind]()
+              'pipeline': run_pipeline, 'warm': run_warm, 'latency': latency}[kind]()
     print(json.dumps(result))
 
 
@@ -117,8 +140,14 @@ def main():
               f'{r["conflict_clusters"]:>8d} {r["removed"]:>8d}', flush=True)
     r = spawn('pipeline')
     results['pipeline_10_demos'] = r
-    print(f'\nwhole job on 10 demonstrations from bags ({r["samples"]} samples): '
-          f'{r["total_s"]:.2f} s, peak {r["peak_mb"]} MB; stages: {r["durations"]}', flush=True)
+    print(f'\numanip curate on 10 demonstrations from bags ({r["samples"]} samples), a new '
+          f'process: {r["wall_s"]:.2f} s wall clock; stages: {r["durations"]}', flush=True)
+    r = spawn('warm')
+    results['warm_start'] = r
+    print(f'one more demonstration ({r["demonstrations"]}th, {r["samples"]} samples in all) '
+          f'with warm_start: {r["one_more_warm_s"]:.2f} s (from scratch '
+          f'{r["one_more_cold_s"]:.2f} s; first fit {r["first_s"]:.2f} s; same decisions: '
+          f'{r["same_decisions"]})', flush=True)
     r = spawn('latency')
     results['inference'] = r
     print(f'policy inference, one state (numpy): BC {r["bc_us"]:.1f} us, '

@@ -74,6 +74,15 @@ def test_sweep_keeps_the_backbone_whole_and_what_agrees_with_it():
     assert keep[:11].all()                                 # the backbone, whole
     assert keep[11:16].all() and not keep[16:].any()       # 1 keeps what agrees with it
     assert drop.tolist() == list(range(16, 22))
+    # With a separation, what lies far from the backbone conflicts with nothing and stays.
+    keep = np.ones(22, bool)
+    decisions.sweep(states, actions, episodes, keep, {1}, radius=0.15, tol=0.3, separation=0.3)
+    far = s1[:, 1] > 0.3
+    assert far.any() and keep[11:][far].all() and not keep[11:][~far & (x > 0.45)].any()
+    keep = np.ones(22, bool)
+    decisions.sweep(states, actions, episodes, keep, {1}, radius=0.15, tol=0.3, separation=0.3,
+                    near_only={1})
+    assert not keep[16:].any()
 
 
 def test_a_demonstration_along_a_branch_follows_its_choice():

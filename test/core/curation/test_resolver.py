@@ -117,8 +117,13 @@ def test_one_obstacle_gives_one_conflict_cluster(make_fork_demos, variant):
         below = np.isin(e, np.flatnonzero(sides == -1))
         assert rejected(res) == np.flatnonzero(sides == -1).tolist()
         assert not removed[~below].any()                  # the kept choice loses nothing
-        # a rejected demonstration loses its branch: everything where it is below the axis.
-        assert removed[below & (s[:, 1] < -0.15)].all()
+        # A rejected demonstration loses its branch where it runs beside the kept ones (near
+        # the start, where it turns the other way); far from them it conflicts with nothing.
+        assert removed[below & (s[:, 0] > 0.75)].mean() > 0.9
+        z = res.state_normalizer_.transform(s)
+        dist = cKDTree(z[~below]).query(z, k=1)[0]
+        assert np.all(dist[removed] <= 3 * res.eps_ * res.m)
+        assert not removed[below & (dist > 3 * res.eps_ * res.m)].any()
         assert cluster.status == RESOLVED and cluster.votes.tolist()[:2] == [5, 3]
         assert res.passes_[-1]['removed'] == 0
 
@@ -147,7 +152,8 @@ def test_rows_in_any_order_give_the_same_decisions(make_fork_demos):
 
 @pytest.mark.parametrize('kwargs', [dict(tau=-1), dict(m=-1), dict(r='x'), dict(bandwidth=np.nan),
                                     dict(variant='greedy'), dict(min_samples=0),
-                                    dict(tau_factor=0), dict(smoothing=-0.5)])
+                                    dict(tau_factor=0), dict(smoothing=-0.5),
+                                    dict(separation=0)])
 def test_bad_parameters_are_named(kwargs, make_fork_demos):
     s, a, e, _ = make_fork_demos(n_demos=2)
     with pytest.raises(ConfigError, match=list(kwargs)[0]):
@@ -242,10 +248,15 @@ def test_decisions_at_successive_conflicts_agree(make_waypoint_demos):
     kept = whole(res, e)
     assert kept and len({combos[k] for k in kept}) == 1   # one route from start to goal
     assert set(kept).isdisjoint(res.rejected_)
-    # Every kept sample lies on that route: near a sample of a whole demonstration.
+    # Every kept sample lies on that route (near a sample of a whole demonstration) or far from
+    # it, where it conflicts with nothing kept.
     z = res.state_normalizer_.transform(s)
+    radius = res.eps_ * res.m
     dist = cKDTree(z[np.isin(e, kept)]).query(z[res.keep_], k=1)[0]
-    assert dist.max() <= res.eps_ * res.m
+    assert np.all((dist <= radius) | (dist > 3 * radius))
+    strict = ConflictResolver(separation=None, **FAST).fit(s, a, e)
+    dist = cKDTree(z[np.isin(e, whole(strict, e))]).query(z[strict.keep_], k=1)[0]
+    assert dist.max() <= radius and strict.keep_.sum() < res.keep_.sum()
 
 
 def test_a_demonstration_just_outside_the_region_follows_its_choice(make_waypoint_demos, around):
@@ -270,3 +281,22 @@ def test_warm_start_continues_from_the_previous_fit(make_waypoint_demos, around)
     assert res.network_ is not first and rejected(res) == [1, 3]
     cold = ConflictResolver(**FAST).fit(s, a, e)
     np.testing.assert_array_equal(cold.keep_, res.keep_)
+
+
+def test_a_conflict_between_rejected_branches_is_resolved_too(make_waypoint_demos):
+    # Five go above the obstacle; four go below, where two of them pass a second obstacle on
+    # one side and two on the other, far from the kept route above.
+    upper = [(0.4, 0.6), (-0.3, 0.6), (-0.8, 0.0)]
+    def lower(k):
+        return [(0.4, -0.6), (0.0, -0.6), (-0.25, -0.6 + 0.3 * k), (-0.5, -0.6), (-0.8, 0.0)]
+    routes = [upper] * 5 + [lower(1), lower(1), lower(-1), lower(-1)]
+    s, a, e = make_waypoint_demos(routes, spread=0.02)
+    res = ConflictResolver(**FAST).fit(s, a, e)
+    assert whole(res, e) == [0, 1, 2, 3, 4]
+    among = [c for c in res.resolved_ if 'rejected before' in c.reason]
+    assert among and set(among[0].rejected_episodes) in ({5, 6}, {7, 8})
+    # The losers of that second conflict keep only what agrees with the kept route.
+    losers = np.isin(e, among[0].rejected_episodes)
+    z = res.state_normalizer_.transform(s)
+    dist = cKDTree(z[e < 5]).query(z, k=1)[0]
+    assert not res.keep_[losers & (dist > res.eps_ * res.m)].any()

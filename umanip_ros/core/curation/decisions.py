@@ -11,9 +11,11 @@ demonstration instead, with the functions here:
    (:func:`exit_choices`); one that passes just outside the region takes the choice whose branch
    its path follows (:func:`follower_choices`);
 3. the choice most demonstrations took is kept (the caller votes);
-4. the *backbone* -- every demonstration no decision rejected -- is kept whole, and of a
-   rejected demonstration only the samples that agree with the backbone stay (:func:`sweep`):
-   the part before it chose differently and the part after its branch rejoined the backbone.
+4. the *backbone* -- every demonstration no decision rejected -- is kept whole; of a rejected
+   demonstration the samples that agree with the backbone stay (the part before it chose
+   differently, the part after its branch rejoined), and so do those far from every backbone
+   sample, which conflict with nothing that is kept (:func:`sweep`).  What goes is the rejected
+   branch where it runs beside the backbone in another direction.
 
 Rows are expected grouped by demonstration and in time order within each one (the resolver
 sorts them so); every function is vectorised over samples, so that a million samples in a
@@ -186,22 +188,28 @@ def follower_choices(states, actions, episodes, keep, taken, radius, tol, run=5)
         found.update(new)
 
 
-def sweep(states, actions, episodes, keep, rejected, radius, tol):
-    """Keep the backbone and what agrees with it; returns the rows it removed from ``keep``.
+def sweep(states, actions, episodes, keep, rejected, radius, tol, separation=None,
+          near_only=()):
+    """Keep the backbone and what does not conflict with it; returns the rows it removed.
 
     The backbone is every demonstration not in ``rejected``: it is kept whole.  Of a rejected
-    demonstration only the samples that agree with the backbone stay.  Deciding against the
-    backbone as a whole, not against the demonstrations accepted at one conflict, keeps two
-    decisions from contradicting each other: a branch that rejoined demonstrations rejected
-    later does not survive through them.
+    demonstration the samples that agree with the backbone stay, and so do those farther than
+    ``separation`` from every backbone sample (None: none of them) -- except for the
+    demonstrations in ``near_only``, which keep only what agrees.  Deciding against the backbone
+    as a whole, not against the demonstrations accepted at one conflict, keeps two decisions
+    from contradicting each other: a branch that rejoined demonstrations rejected later does
+    not survive through them.
     """
     backbone = ~np.isin(episodes, list(rejected))
     candidates = np.flatnonzero(keep & ~backbone)
     if len(candidates) == 0:
         return candidates
     tree = cKDTree(states[backbone]) if backbone.any() else None
-    agrees = agreement(states[candidates], actions[candidates], tree, actions[backbone], radius,
-                       tol)
-    drop = candidates[~agrees]
+    fine = agreement(states[candidates], actions[candidates], tree, actions[backbone], radius,
+                     tol)
+    if separation is not None and tree is not None:
+        far = tree.query(states[candidates], k=1, distance_upper_bound=separation)[0] > separation
+        fine |= far & ~np.isin(episodes[candidates], list(near_only))
+    drop = candidates[~fine]
     keep[drop] = False
     return drop

@@ -35,8 +35,10 @@ and how a cluster is decided:
   demonstrations hold the most samples, then to a_s), a demonstration rejected at one conflict
   does not vote at a later one, and conflicts are decided in the order the demonstrations reach
   them.  The demonstrations never rejected form the backbone and are kept whole; of the others
-  only what agrees with the backbone is kept.  At least one demonstration is therefore kept from
-  its start to its end, and every kept sample lies on the route the backbone takes.
+  what agrees with the backbone is kept, and what lies farther than ``separation`` DBSCAN radii
+  from it (it conflicts with nothing that is kept, and the paper too keeps everything outside
+  its clusters).  What goes is a rejected branch where it runs beside the backbone in another
+  direction.  At least one demonstration is therefore kept from its start to its end.
 - **Every cluster accounted for.**  Each cluster ends with a ``status``: ``resolved`` (samples
   removed), ``no choice`` (several actions, but every demonstration leaves the region the same
   way: a turn or a merge, not a choice), ``unresolved`` (with the reason), ``single choice`` or
@@ -280,6 +282,9 @@ class ConflictResolver:
     smoothing : float
         Noise on the uncertainty's mean branch, as a multiple of the DBSCAN radius (consistent
         variant; the paper variant trains on the exact states).
+    separation : float or None
+        A rejected demonstration keeps its samples farther than this many DBSCAN radii from
+        every backbone sample (None: only what agrees with the backbone is kept).
     rejoin_tol : float or None
         Action distance (normalised) under which two samples agree; default ``3 * r``.
     hidden, uncertainty_steps, batch_size, lr
@@ -326,7 +331,8 @@ class ConflictResolver:
     def __init__(self, tau=DEFAULTS.tau or None, m=DEFAULTS.m, r=DEFAULTS.r,
                  bandwidth=DEFAULTS.bandwidth, min_samples=DEFAULTS.min_samples,
                  variant=DEFAULTS.variant, max_passes=DEFAULTS.max_passes,
-                 tau_factor=DEFAULTS.tau_factor, smoothing=1.0, rejoin_tol=None,
+                 tau_factor=DEFAULTS.tau_factor, smoothing=1.0, separation=3.0,
+                 rejoin_tol=None,
                  hidden=(64, 64), uncertainty_steps=DEFAULTS.uncertainty_steps, batch_size=256,
                  lr=0.02, refine_steps=None, warm_start=False,
                  random_state=DEFAULTS.random_state, progress=None, log=None):
@@ -339,6 +345,7 @@ class ConflictResolver:
         self.max_passes = max_passes
         self.tau_factor = tau_factor
         self.smoothing = smoothing
+        self.separation = separation
         self.rejoin_tol = rejoin_tol
         self.hidden = hidden
         self.uncertainty_steps = uncertainty_steps
@@ -365,6 +372,8 @@ class ConflictResolver:
         if self.tau is not None:
             checks.non_negative(self.tau, 'tau')
         checks.non_negative(self.smoothing, 'smoothing')
+        if self.separation is not None:
+            checks.positive(self.separation, 'separation')
         for name in ('min_samples', 'max_passes', 'uncertainty_steps', 'batch_size'):
             checks.integer(getattr(self, name), name)
         if self.refine_steps is not None:
@@ -412,6 +421,7 @@ class ConflictResolver:
         keep = np.ones(n, dtype=bool)
         labels = np.full(n, -1, dtype=np.int64)
         self.clusters_, self.passes_, self.rejected_ = [], [], {}
+        self._near_only = set()
         steps = self.uncertainty_steps
         refine = self.refine_steps or max(steps // 3, 1)
         previous = getattr(self, 'network_', None) if self.warm_start else None
@@ -525,9 +535,13 @@ class ConflictResolver:
         followers = decisions.follower_choices(zs, za, episodes, keep, taken, radius, tol)
         taken.update(followers)
         cluster.choice_of, cluster.followers = taken, sorted(followers)
-        # A demonstration rejected at an earlier conflict does not vote again; if every one that
-        # passes here was rejected before, they all vote.
-        voters = [e for e in taken if e not in self.rejected_] or list(taken)
+        # A demonstration rejected at an earlier conflict does not vote again.  If every one that
+        # passes here was rejected before, this is a conflict between the parts of rejected
+        # branches that lie far from the backbone: they all vote, and whoever loses keeps only
+        # what agrees with the backbone.
+        voters = [e for e in taken if e not in self.rejected_]
+        among_rejected = not voters
+        voters = voters or list(taken)
         votes = np.bincount([taken[e] for e in voters], minlength=len(choices.modes))
         tied = np.flatnonzero(votes == votes.max())
         # A tie goes to the choice whose demonstrations hold the most samples (so that the
@@ -540,7 +554,13 @@ class ConflictResolver:
         cluster.rejected_episodes = sorted(e for e, c in taken.items() if c != chosen)
         for e in cluster.rejected_episodes:
             self.rejected_.setdefault(e, cluster.label)
-        drop = decisions.sweep(zs, za, episodes, keep, self.rejected_, radius, tol)
+        if among_rejected:
+            self._near_only.update(cluster.rejected_episodes)
+            cluster.reason = ('a conflict between branches of demonstrations rejected before, '
+                              'far from the kept route')
+        drop = decisions.sweep(zs, za, episodes, keep, self.rejected_, radius, tol,
+                               None if self.separation is None else self.separation * radius,
+                               self._near_only)
         cluster.removed = int(len(drop))
         if cluster.removed:
             cluster.status = RESOLVED
