@@ -287,6 +287,7 @@ def test_a_conflict_between_rejected_branches_is_resolved_too(make_waypoint_demo
     # Five go above the obstacle; four go below, where two of them pass a second obstacle on
     # one side and two on the other, far from the kept route above.
     upper = [(0.4, 0.6), (-0.3, 0.6), (-0.8, 0.0)]
+
     def lower(k):
         return [(0.4, -0.6), (0.0, -0.6), (-0.25, -0.6 + 0.3 * k), (-0.5, -0.6), (-0.8, 0.0)]
     routes = [upper] * 5 + [lower(1), lower(1), lower(-1), lower(-1)]
