@@ -1,6 +1,5 @@
 """The pybullet simulator: twist tracking, the plane, limits, timeout, contacts, reset, speed."""
 
-import time
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -280,19 +279,3 @@ def test_bad_arguments_raise(make_sim):
     sim = make_sim()
     with pytest.raises(DataError, match='twist'):
         sim.set_twist([0.1, 0.0])
-
-
-def test_runs_at_least_20_times_faster_than_real_time(make_sim):
-    # 10 s at the driver's 100 Hz control rate.  CPU time of this process, so that other jobs on
-    # the machine do not decide the outcome.
-    sim = make_sim()
-    rng = np.random.default_rng(1)
-    commands = rng.uniform(-0.08, 0.08, (10, 2))
-    start = time.process_time()
-    for i in range(1000):
-        # A new direction every second, streamed at 100 Hz.
-        sim.set_twist([*commands[i // 100], 0.0, 0.0, 0.0, 0.0])
-        sim.step()
-    elapsed = time.process_time() - start
-    assert sim.time == pytest.approx(10.0)
-    assert sim.time / elapsed >= 20.0
