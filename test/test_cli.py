@@ -56,7 +56,7 @@ def test_cli_generate_and_curate_a_3d_scenario(tmp_path, capsys, monkeypatch):
     assert len(bags) == 4
     assert cli.main(['curate', str(tmp_path / 's'), '--out', str(tmp_path / 'c'),
                      '--state', 'x,y,z', '--action', 'vx,vy,vz']) == 0
-    assert 'conflict cluster' in capsys.readouterr().out
+    assert 'conflict(s) resolved' in capsys.readouterr().out
     report = json.loads((tmp_path / 'c' / 'report.json').read_text())
     assert report['parameters']['state_names'] == ['x', 'y', 'z']
     assert report['parameters']['action_names'] == ['vx', 'vy', 'vz']
