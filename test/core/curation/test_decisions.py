@@ -76,12 +76,12 @@ def test_sweep_keeps_the_backbone_whole_and_what_agrees_with_it():
     assert drop.tolist() == list(range(16, 22))
     # With a separation, what lies far from the backbone conflicts with nothing and stays.
     keep = np.ones(22, bool)
-    decisions.sweep(states, actions, episodes, keep, {1}, radius=0.15, tol=0.3, separation=0.3)
+    decisions.sweep(states, actions, episodes, keep, {1}, radius=0.15, tol=0.3, far={1: 0.3})
     far = s1[:, 1] > 0.3
     assert far.any() and keep[11:][far].all() and not keep[11:][~far & (x > 0.45)].any()
     keep = np.ones(22, bool)
-    decisions.sweep(states, actions, episodes, keep, {1}, radius=0.15, tol=0.3, separation=0.3,
-                    near_only={1})
+    decisions.sweep(states, actions, episodes, keep, {1}, radius=0.15, tol=0.3,
+                    far={1: np.inf})
     assert not keep[16:].any()
 
 

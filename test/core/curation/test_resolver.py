@@ -122,8 +122,9 @@ def test_one_obstacle_gives_one_conflict_cluster(make_fork_demos, variant):
         assert removed[below & (s[:, 0] > 0.75)].mean() > 0.9
         z = res.state_normalizer_.transform(s)
         dist = cKDTree(z[~below]).query(z, k=1)[0]
-        assert np.all(dist[removed] <= 3 * res.eps_ * res.m)
-        assert not removed[below & (dist > 3 * res.eps_ * res.m)].any()
+        assert cluster.near >= 3 * res.eps_ * res.m
+        assert np.all(dist[removed] <= cluster.near)
+        assert not removed[below & (dist > cluster.near)].any()
         assert cluster.status == RESOLVED and cluster.votes.tolist()[:2] == [5, 3]
         assert res.passes_[-1]['removed'] == 0
 
@@ -253,7 +254,8 @@ def test_decisions_at_successive_conflicts_agree(make_waypoint_demos):
     z = res.state_normalizer_.transform(s)
     radius = res.eps_ * res.m
     dist = cKDTree(z[np.isin(e, kept)]).query(z[res.keep_], k=1)[0]
-    assert np.all((dist <= radius) | (dist > 3 * radius))
+    near = min(c.near for c in res.resolved_)
+    assert np.all((dist <= radius) | (dist > near))
     strict = ConflictResolver(separation=None, **FAST).fit(s, a, e)
     dist = cKDTree(z[np.isin(e, whole(strict, e))]).query(z[strict.keep_], k=1)[0]
     assert dist.max() <= radius and strict.keep_.sum() < res.keep_.sum()
@@ -279,8 +281,11 @@ def test_warm_start_continues_from_the_previous_fit(make_waypoint_demos, around)
     first = res.network_
     res.fit(s, a, e)
     assert res.network_ is not first and rejected(res) == [1, 3]
+    # The same decisions as a fit from scratch; a few samples at the edge of the removed
+    # branch may differ, since the networks differ.
     cold = ConflictResolver(**FAST).fit(s, a, e)
-    np.testing.assert_array_equal(cold.keep_, res.keep_)
+    assert rejected(cold) == rejected(res)
+    assert np.mean(cold.keep_ == res.keep_) > 0.98
 
 
 def test_a_conflict_between_rejected_branches_is_resolved_too(make_waypoint_demos):

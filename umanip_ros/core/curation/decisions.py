@@ -188,17 +188,15 @@ def follower_choices(states, actions, episodes, keep, taken, radius, tol, run=5)
         found.update(new)
 
 
-def sweep(states, actions, episodes, keep, rejected, radius, tol, separation=None,
-          near_only=()):
+def sweep(states, actions, episodes, keep, rejected, radius, tol, far=None):
     """Keep the backbone and what does not conflict with it; returns the rows it removed.
 
     The backbone is every demonstration not in ``rejected``: it is kept whole.  Of a rejected
     demonstration the samples that agree with the backbone stay, and so do those farther than
-    ``separation`` from every backbone sample (None: none of them) -- except for the
-    demonstrations in ``near_only``, which keep only what agrees.  Deciding against the backbone
-    as a whole, not against the demonstrations accepted at one conflict, keeps two decisions
-    from contradicting each other: a branch that rejoined demonstrations rejected later does
-    not survive through them.
+    ``far[episode]`` from every backbone sample (``far``: a mapping; a demonstration not in it
+    keeps only what agrees).  Deciding against the backbone as a whole, not against the
+    demonstrations accepted at one conflict, keeps two decisions from contradicting each other:
+    a branch that rejoined demonstrations rejected later does not survive through them.
     """
     backbone = ~np.isin(episodes, list(rejected))
     candidates = np.flatnonzero(keep & ~backbone)
@@ -207,9 +205,13 @@ def sweep(states, actions, episodes, keep, rejected, radius, tol, separation=Non
     tree = cKDTree(states[backbone]) if backbone.any() else None
     fine = agreement(states[candidates], actions[candidates], tree, actions[backbone], radius,
                      tol)
-    if separation is not None and tree is not None:
-        far = tree.query(states[candidates], k=1, distance_upper_bound=separation)[0] > separation
-        fine |= far & ~np.isin(episodes[candidates], list(near_only))
+    if far and tree is not None:
+        limit = np.array([far.get(int(e), np.inf) for e in episodes[candidates]])
+        finite = np.isfinite(limit)
+        if finite.any():
+            bound = float(limit[finite].max())
+            d = tree.query(states[candidates], k=1, distance_upper_bound=bound)[0]
+            fine |= finite & (d > limit)
     drop = candidates[~fine]
     keep[drop] = False
     return drop

@@ -35,9 +35,9 @@ and how a cluster is decided:
   demonstrations hold the most samples, then to a_s), a demonstration rejected at one conflict
   does not vote at a later one, and conflicts are decided in the order the demonstrations reach
   them.  The demonstrations never rejected form the backbone and are kept whole; of the others
-  what agrees with the backbone is kept, and what lies farther than ``separation`` DBSCAN radii
-  from it (it conflicts with nothing that is kept, and the paper too keeps everything outside
-  its clusters).  What goes is a rejected branch where it runs beside the backbone in another
+  what agrees with the backbone is kept, and what lies far from it: farther than the extent of
+  the conflict region that rejected it, and than ``separation`` DBSCAN radii (it conflicts with
+  nothing that is kept, and the paper too keeps everything outside its clusters).  What goes is a rejected branch where it runs beside the backbone in another
   direction.  At least one demonstration is therefore kept from its start to its end.
 - **Every cluster accounted for.**  Each cluster ends with a ``status``: ``resolved`` (samples
   removed), ``no choice`` (several actions, but every demonstration leaves the region the same
@@ -114,6 +114,7 @@ class ConflictCluster:
     votes: np.ndarray = None
     kept_choice: int = None
     tie: bool = False
+    near: float = None                   # normalised: a rejected branch this close is beside it
 
     @property
     def is_conflict(self):
@@ -146,6 +147,7 @@ class ConflictCluster:
             'kept_choice': self.kept_choice, 'tie': bool(self.tie),
             'choice_of': {str(e): int(c) for e, c in sorted(self.choice_of.items())},
             'followers': [int(e) for e in self.followers],
+            'near': None if self.near is None else float(self.near),
             'removed': int(self.removed),
             'rejected_episodes': [int(e) for e in self.rejected_episodes],
         }
@@ -283,8 +285,9 @@ class ConflictResolver:
         Noise on the uncertainty's mean branch, as a multiple of the DBSCAN radius (consistent
         variant; the paper variant trains on the exact states).
     separation : float or None
-        A rejected demonstration keeps its samples farther than this many DBSCAN radii from
-        every backbone sample (None: only what agrees with the backbone is kept).
+        A rejected demonstration keeps its samples farther from every backbone sample than this
+        many DBSCAN radii, or than the extent of the conflict region that rejected it if that
+        is more (None: only what agrees with the backbone is kept).
     rejoin_tol : float or None
         Action distance (normalised) under which two samples agree; default ``3 * r``.
     hidden, uncertainty_steps, batch_size, lr
@@ -421,7 +424,7 @@ class ConflictResolver:
         keep = np.ones(n, dtype=bool)
         labels = np.full(n, -1, dtype=np.int64)
         self.clusters_, self.passes_, self.rejected_ = [], [], {}
-        self._near_only = set()
+        self._far = {}
         steps = self.uncertainty_steps
         refine = self.refine_steps or max(steps // 3, 1)
         previous = getattr(self, 'network_', None) if self.warm_start else None
@@ -555,12 +558,21 @@ class ConflictResolver:
         for e in cluster.rejected_episodes:
             self.rejected_.setdefault(e, cluster.label)
         if among_rejected:
-            self._near_only.update(cluster.rejected_episodes)
+            # Their branches here conflict with each other: the losers keep only what agrees.
+            for e in cluster.rejected_episodes:
+                self._far[e] = np.inf
             cluster.reason = ('a conflict between branches of demonstrations rejected before, '
                               'far from the kept route')
-        drop = decisions.sweep(zs, za, episodes, keep, self.rejected_, radius, tol,
-                               None if self.separation is None else self.separation * radius,
-                               self._near_only)
+        elif self.separation is not None:
+            # A rejected branch is beside the conflict while it is within the conflict region's
+            # own extent of the backbone (or separation radii, if that is more): demonstrations
+            # that started a region's width apart took the same decision.
+            extent = float(np.linalg.norm(zs[region].max(axis=0) - zs[region].min(axis=0)))
+            near = max(self.separation * radius, extent)
+            cluster.near = near
+            for e in cluster.rejected_episodes:
+                self._far[e] = max(self._far.get(e, 0.0), near)
+        drop = decisions.sweep(zs, za, episodes, keep, self.rejected_, radius, tol, self._far)
         cluster.removed = int(len(drop))
         if cluster.removed:
             cluster.status = RESOLVED
