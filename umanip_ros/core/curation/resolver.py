@@ -37,8 +37,9 @@ and how a cluster is decided:
   them.  The demonstrations never rejected form the backbone and are kept whole; of the others
   what agrees with the backbone is kept, and what lies far from it: farther than the extent of
   the conflict region that rejected it, and than ``separation`` DBSCAN radii (it conflicts with
-  nothing that is kept, and the paper too keeps everything outside its clusters).  What goes is a rejected branch where it runs beside the backbone in another
-  direction.  At least one demonstration is therefore kept from its start to its end.
+  nothing that is kept, and the paper too keeps everything outside its clusters).  What goes
+  is a rejected branch where it runs beside the backbone in another direction.  At least one
+  demonstration is therefore kept from its start to its end.
 - **Every cluster accounted for.**  Each cluster ends with a ``status``: ``resolved`` (samples
   removed), ``no choice`` (several actions, but every demonstration leaves the region the same
   way: a turn or a merge, not a choice), ``unresolved`` (with the reason), ``single choice`` or
