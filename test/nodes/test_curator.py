@@ -134,7 +134,7 @@ def test_resolve_conflicts_end_to_end_and_busy_meanwhile(curator, data_root):
     training = [m for m in seen if m['steps']]
     assert {m['phase'] for m in training} >= {'policy (curated)', 'policy (raw)'}
     assert all(m['eta_s'] >= 0 and 0 < m['step'] <= m['steps'] for m in training)
-    assert any('conflict cluster' in m['message'] for m in seen)
+    assert any('conflict(s) resolved' in m['message'] for m in seen)
     assert [m['elapsed_s'] for m in seen] == sorted(m['elapsed_s'] for m in seen)
     # A second run goes to a new folder.
     again = json.loads(call().message)['output_dir']
