@@ -52,7 +52,8 @@ class AleatoricUncertainty:
     hidden : tuple of int
         Hidden layer widths of each branch.
     mean_steps, variance_steps : int
-        Minibatch steps for the MSE phase and the NLL phase.
+        Minibatch steps at most for the MSE phase and the NLL phase (``nets.step_budget``:
+        fewer on a small data set).
     batch_size : int
     lr : float
     smoothing : float
@@ -103,7 +104,8 @@ class AleatoricUncertainty:
             if noise > 0:
                 xb = xb + noise * torch.randn(xb.shape, generator=gen)
             return mse(net.mean(xb), yb)
-        self.mse_ = nets.train(net.mean.parameters(), mean_loss, (x, y), self.mean_steps,
+        self.mse_ = nets.train(net.mean.parameters(), mean_loss, (x, y),
+                               nets.step_budget(len(x), self.batch_size, self.mean_steps),
                                self.batch_size, self.lr, gen, self.progress,
                                'uncertainty: mean head (MSE)')
         for p in net.mean.parameters():
@@ -113,7 +115,9 @@ class AleatoricUncertainty:
         nll = nn.GaussianNLLLoss(eps=MIN_VARIANCE)
         self.nll_ = nets.train(net.variance_branch.parameters(),
                                lambda xb, mb, yb: nll(mb, yb, net.variance(xb)),
-                               (x, mu, y), self.variance_steps, self.batch_size, self.lr, gen,
+                               (x, mu, y),
+                               nets.step_budget(len(x), self.batch_size, self.variance_steps),
+                               self.batch_size, self.lr, gen,
                                self.progress, 'uncertainty: variance head (NLL)')
         self.network_ = net
         return self

@@ -125,7 +125,8 @@ class _Policy:
             def loss_fn(s, a):
                 d = noise * torch.randn(s.shape, generator=generator)
                 return clean_loss(s + d, a - d @ pull)
-        self.train_loss_ = nets.train(model.parameters(), loss_fn, tensors, int(self.steps),
+        steps = nets.step_budget(len(states), int(self.batch_size), int(self.steps))
+        self.train_loss_ = nets.train(model.parameters(), loss_fn, tensors, steps,
                                       batch_size=int(self.batch_size), lr=float(self.lr),
                                       generator=generator, progress=self.progress,
                                       label=self._label)
@@ -231,7 +232,7 @@ class BCPolicy(_Policy):
     hidden : tuple of int
         Hidden layer widths (tanh activations).
     steps : int
-        Adam minibatch steps (a fixed budget, whatever the number of samples).
+        Adam minibatch steps at most (``nets.step_budget``: fewer on a small data set).
     batch_size : int
     lr : float
         Initial learning rate (cosine-annealed).

@@ -1,7 +1,9 @@
 """Small torch building blocks shared by the uncertainty estimator and the policies.
 
-Training runs a fixed budget of minibatch steps instead of epochs, so that the cost of a fit is
-bounded whatever the number of samples (10 demonstrations or a million samples).  The optimiser
+Training runs a budget of minibatch steps instead of epochs, so that the cost of a fit is
+bounded whatever the number of samples (10 demonstrations or a million samples); a small data
+set gets fewer steps (:func:`step_budget`), since many passes over the same few samples add
+nothing but time.  The optimiser
 is Adam with a cosine learning-rate schedule, written here in a few lines of torch's foreach
 operations rather than taken from ``torch.optim``: the first ``torch.optim`` optimiser a process
 builds imports ``torch._dynamo``, over a second of start-up that a curation of a few seconds
@@ -78,6 +80,18 @@ class Adam:
         torch._foreach_add_(denom, self.eps)
         torch._foreach_addcdiv_(self.params, self.m, denom,
                                 value=-lr / (1.0 - self.beta1 ** self.t))
+
+
+#: A fit sees its data at most this many times, and takes at least ``MIN_STEPS`` steps.
+MAX_EPOCHS = 60
+MIN_STEPS = 300
+
+
+def step_budget(n_samples, batch_size, steps):
+    """The steps a fit of ``n_samples`` takes: ``steps`` at most, ``MAX_EPOCHS`` passes over the
+    data at most, ``MIN_STEPS`` at least (never more than ``steps``)."""
+    epochs = math.ceil(MAX_EPOCHS * n_samples / max(min(batch_size, n_samples), 1))
+    return int(min(steps, max(MIN_STEPS, epochs)))
 
 
 def cosine_lr(lr, step, steps, floor=0.05):

@@ -1,0 +1,50 @@
+"""The training building blocks: the step budget, Adam and its schedule."""
+
+import numpy as np
+import pytest
+import torch
+
+from umanip_ros.core.policy import nets
+
+
+def test_the_step_budget_shrinks_with_small_data_only():
+    assert nets.step_budget(1_000_000, 256, 800) == 800
+    assert nets.step_budget(10_000, 256, 800) == 800
+    # 60 passes over 2000 samples in batches of 256 are 469 steps.
+    assert nets.step_budget(2_000, 256, 800) == 469
+    assert nets.step_budget(100, 256, 800) == nets.MIN_STEPS
+    assert nets.step_budget(100, 256, 50) == 50          # never more than asked for
+
+
+def test_cosine_schedule_runs_from_lr_to_a_twentieth():
+    assert nets.cosine_lr(0.02, 0, 100) == pytest.approx(0.02)
+    assert nets.cosine_lr(0.02, 100, 100) == pytest.approx(0.001)
+    assert nets.cosine_lr(0.02, 50, 100) == pytest.approx(0.0105)
+
+
+def test_adam_takes_the_steps_torch_adam_takes():
+    torch.manual_seed(0)
+    ours, theirs = (torch.nn.Linear(3, 2) for _ in range(2))
+    theirs.load_state_dict(ours.state_dict())
+    opt_ours = nets.Adam(ours.parameters())
+    opt_theirs = torch.optim.Adam(theirs.parameters(), lr=0.01)
+    x, y = torch.randn(64, 3), torch.randn(64, 2)
+    for _ in range(20):
+        for net, opt in ((ours, opt_ours), (theirs, opt_theirs)):
+            opt.zero_grad()
+            ((net(x) - y) ** 2).mean().backward()
+            opt.step(0.01) if opt is opt_ours else opt.step()
+    for a, b in zip(ours.parameters(), theirs.parameters()):
+        np.testing.assert_allclose(a.detach().numpy(), b.detach().numpy(), rtol=1e-5, atol=1e-6)
+
+
+def test_training_never_builds_a_torch_optimiser(monkeypatch):
+    # torch.optim's first optimiser imports torch._dynamo, a second of start-up.
+    def refuse(*args, **kwargs):
+        raise AssertionError('torch.optim used')
+    monkeypatch.setattr(torch.optim, 'Adam', refuse)
+    net = nets.mlp(2, 2, (8,))
+    x = torch.randn(32, 2)
+    loss = nets.train(net.parameters(), lambda xb: (net(xb) ** 2).mean(), (x,), steps=5,
+                      batch_size=8)
+    assert np.isfinite(loss)
