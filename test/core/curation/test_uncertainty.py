@@ -44,3 +44,13 @@ def test_seeded_fit_is_deterministic():
     a = AleatoricUncertainty(mean_steps=60, variance_steps=60, random_state=3).fit(x, y)
     b = AleatoricUncertainty(mean_steps=60, variance_steps=60, random_state=3).fit(x, y)
     np.testing.assert_array_equal(a.uncertainty(x), b.uncertainty(x))
+
+
+def test_the_written_out_nll_is_torchs_gaussian_nll():
+    import torch
+    from umanip_ros.core.curation.uncertainty import MIN_VARIANCE, gaussian_nll
+    g = torch.Generator().manual_seed(0)
+    mean, target = torch.randn(100, 2, generator=g), torch.randn(100, 2, generator=g)
+    variance = torch.rand(100, 2, generator=g) + MIN_VARIANCE
+    expected = torch.nn.GaussianNLLLoss(eps=MIN_VARIANCE)(mean, target, variance)
+    torch.testing.assert_close(gaussian_nll(mean, target, variance), expected)

@@ -48,3 +48,14 @@ def test_training_never_builds_a_torch_optimiser(monkeypatch):
     loss = nets.train(net.parameters(), lambda xb: (net(xb) ** 2).mean(), (x,), steps=5,
                       batch_size=8)
     assert np.isfinite(loss)
+
+
+def test_mlp_computes_what_nn_sequential_computes_and_saves_the_same_names():
+    torch.manual_seed(0)
+    net = nets.mlp(3, 2, (16, 8))
+    plain = torch.nn.Sequential(*net)
+    x = torch.randn(50, 3)
+    torch.testing.assert_close(net(x), plain(x), rtol=0, atol=0)
+    assert list(net.state_dict()) == list(plain.state_dict())
+    (net(x) ** 2).mean().backward()
+    assert all(p.grad is not None for p in net.parameters())

@@ -124,13 +124,13 @@ def plot_cluster_density(path, dataset, resolver, cluster):
     chosen = an.transform(cluster.chosen_action[None])[0]
     if za.shape[1] >= 2:
         lo, hi = za[:, :2].min(axis=0) - 0.5, za[:, :2].max(axis=0) + 0.5
-        gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], 120), np.linspace(lo[1], hi[1], 120))
+        gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], 60), np.linspace(lo[1], hi[1], 60))
         grid = np.zeros((gx.size, za.shape[1]))
         grid[:, 0], grid[:, 1] = gx.ravel(), gy.ravel()
         grid[:, 2:] = chosen[2:]
         dens = np.exp(kde.score_samples(grid)).reshape(gx.shape)
         im = ax.imshow(dens, origin='lower', extent=(lo[0], hi[0], lo[1], hi[1]),
-                       cmap='magma', aspect='auto')
+                       cmap='magma', aspect='auto', interpolation='bilinear')
         fig.colorbar(im, ax=ax, label='density')
         ax.scatter(za[:, 0], za[:, 1], s=3, color='c', alpha=0.5, label='cluster actions')
         ax.add_patch(plt.Circle(chosen[:2], resolver.r, fill=False, color='lime', lw=1.5))

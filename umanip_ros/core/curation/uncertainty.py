@@ -26,6 +26,13 @@ from umanip_ros.core.policy.normalize import check_xy
 MIN_VARIANCE = 1e-4
 
 
+def gaussian_nll(mean, target, variance):
+    """Mean Gaussian negative log-likelihood without the constant, as ``nn.GaussianNLLLoss``
+    computes it for variances that are never below its ``eps`` (``variance`` adds
+    ``MIN_VARIANCE``); written out, since the module's checks cost more than the sum."""
+    return 0.5 * (torch.log(variance) + (mean - target) ** 2 / variance).mean()
+
+
 class SplitNetwork(nn.Module):
     """Mean branch and softplus variance branch over one set of inputs."""
 
@@ -97,7 +104,7 @@ class AleatoricUncertainty:
             net.load_state_dict(init.state_dict())
         x, y = nets.to_tensor(states), nets.to_tensor(actions)
 
-        mse = nn.MSELoss()
+        mse = nn.functional.mse_loss
         noise = float(self.smoothing)
 
         def mean_loss(xb, yb):
@@ -112,9 +119,8 @@ class AleatoricUncertainty:
             p.requires_grad_(False)
         with torch.no_grad():
             mu = net.mean(x)
-        nll = nn.GaussianNLLLoss(eps=MIN_VARIANCE)
         self.nll_ = nets.train(net.variance_branch.parameters(),
-                               lambda xb, mb, yb: nll(mb, yb, net.variance(xb)),
+                               lambda xb, mb, yb: gaussian_nll(mb, yb, net.variance(xb)),
                                (x, mu, y),
                                nets.step_budget(len(x), self.batch_size, self.variance_steps),
                                self.batch_size, self.lr, gen,

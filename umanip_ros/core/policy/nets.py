@@ -19,6 +19,21 @@ import torch
 from torch import nn
 
 
+class MLP(nn.Sequential):
+    """``nn.Sequential`` whose forward calls each layer's ``forward`` directly.
+
+    A module call goes through torch's hook machinery, which for these tiny layers costs as
+    much as the arithmetic: one call per network instead of one per layer takes about a fifth
+    off a training step.  The layers, their names and the state dict are those of
+    ``nn.Sequential`` (saved policies load unchanged); hooks on the inner layers do not run.
+    """
+
+    def forward(self, x):
+        for layer in self:
+            x = layer.forward(x)
+        return x
+
+
 def mlp(n_in, n_out, hidden=(64, 64), activation=nn.Tanh):
     """A plain fully connected network ``n_in -> hidden... -> n_out``."""
     layers, width = [], n_in
@@ -26,7 +41,7 @@ def mlp(n_in, n_out, hidden=(64, 64), activation=nn.Tanh):
         layers += [nn.Linear(width, h), activation()]
         width = h
     layers.append(nn.Linear(width, n_out))
-    return nn.Sequential(*layers)
+    return MLP(*layers)
 
 
 @contextlib.contextmanager
