@@ -45,6 +45,21 @@ def test_cli_generate_and_curate(tmp_path, capsys):
         'variant'] == 'paper'
 
 
+def test_cli_curate_without_plots_or_raw_policy(tmp_path, monkeypatch):
+    parse = cli._params
+    monkeypatch.setattr(cli, '_params', lambda args: replace(
+        parse(args), uncertainty_steps=100, policy_steps=100))
+    assert cli.main(['generate', 'one_obstacle', '--out', str(tmp_path / 's'),
+                     '--demos', '3']) == 0
+    assert cli.main(['curate', str(tmp_path / 's'), '--out', str(tmp_path / 'c'),
+                     '--no-plots', '--no-raw-policy']) == 0
+    report = json.loads((tmp_path / 'c' / 'report.json').read_text())
+    assert report['outputs']['plots'] == [] and 'policy_raw' not in report['outputs']
+    assert not list((tmp_path / 'c').glob('*.png'))
+    assert not (tmp_path / 'c' / 'policy_raw').exists()
+    assert (tmp_path / 'c' / 'policy').is_dir()
+
+
 def test_cli_generate_and_curate_a_3d_scenario(tmp_path, capsys, monkeypatch):
     # Few training steps: this checks that the third axis goes through, not the curation.
     parse = cli._params

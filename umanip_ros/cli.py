@@ -70,7 +70,8 @@ def _source(args):
 def cmd_curate(args):
     from umanip_ros.core.curation.pipeline import curate
     summary = curate(args.inputs, args.out, _params(args), progress=ProgressPrinter(), log=log,
-                     source=_source(args))
+                     source=_source(args), train_raw=not args.no_raw_policy,
+                     plots=not args.no_plots)
     c = summary['counts']
     log(f'{c["resolved"]} conflict(s) resolved, {c["unresolved"]} unresolved; removed '
         f'{c["removed"]} of {c["samples"]} samples in {summary["durations"]["total_s"]:.1f} s')
@@ -190,6 +191,9 @@ def build_parser():
     p.add_argument('inputs', nargs='+', metavar='BAG_OR_DIR',
                    help='bag folders, .mcap / .db3 files, or folders of them')
     p.add_argument('--out', required=True, help='new or empty output folder')
+    p.add_argument('--no-raw-policy', action='store_true',
+                   help='do not train the comparison policy on all the data')
+    p.add_argument('--no-plots', action='store_true', help='draw no figures')
     curation_options(p)
     topic_options(p)
     p.set_defaults(func=cmd_curate)

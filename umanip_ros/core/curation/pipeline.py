@@ -15,7 +15,7 @@ It reads its inputs and never writes next to them; everything goes under ``out_d
 import time
 from pathlib import Path
 
-from umanip_ros.core.curation import plots, report
+from umanip_ros.core.curation import report
 from umanip_ros.core.curation.params import CurationParams
 from umanip_ros.core.curation.resolver import ConflictResolver
 from umanip_ros.core.data import bag_reader, bag_writer, keep_mask
@@ -25,7 +25,7 @@ from umanip_ros.core.robot import iiwa7
 
 
 def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True, scenario=None,
-           source=None, root=None):
+           source=None, root=None, plots=True):
     """Run the whole pipeline and return a summary dict (also saved in ``report.json``).
 
     Parameters
@@ -48,6 +48,8 @@ def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True,
         states where a bag has no poses).
     root : path, optional
         The sandbox: every file read or written must resolve inside this folder.
+    plots : bool
+        Draw the figures (a second or two of the job, most of it matplotlib's start-up).
     """
     params = (params or CurationParams()).validate()
     source = source or iiwa7.bag_source()
@@ -107,8 +109,12 @@ def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True,
                                                           keep))}
     if train_raw:
         outputs['policy_raw'] = str(out / 'policy_raw')
-    outputs['plots'] = [str(p) for p in plots.plot_all(out, dataset, resolver, policies,
-                                                       scenario=scenario)]
+    if plots:
+        from umanip_ros.core.curation.plots import plot_all
+        outputs['plots'] = [str(p) for p in plot_all(out, dataset, resolver, policies,
+                                                     scenario=scenario)]
+    else:
+        outputs['plots'] = []
     durations['plots_s'] = time.monotonic() - t
     durations['total_s'] = time.monotonic() - t_all
     summary = report.build_report([str(b) for b in bags], params, dataset, resolver,
