@@ -8,7 +8,8 @@ samples each, conflicting near the start), so the numbers include real conflict 
 KDE, removal (all passes of the default variant) and retraining the BC policy on what is kept.
 Further rows: the whole ``umanip curate`` command on 10 demonstrations from bags on disk, as a
 user runs it (a new process: start-up, imports, reading, curating, writing the curated bags,
-both policies, plots, report), by wall clock; one more demonstration added to a curated session
+both policies, plots, report), by wall clock and CPU time, and the same with ``--no-plots
+--no-raw-policy``; one more demonstration added to a curated session
 with ``warm_start`` (what the live feedback of the coach pays per demonstration); and the
 inference time of one policy step.
 
@@ -43,21 +44,26 @@ def run_size(n, variant):
     from umanip_ros.core.policy import BCPolicy
     from umanip_ros.core.curation.resolver import ConflictResolver
     s, a, e = synthetic(n)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = ConflictResolver(variant=variant).fit(s, a, e)
     t1 = time.perf_counter()
     BCPolicy().fit(s[res.keep_], a[res.keep_], state_names=('x', 'y'),
                    action_names=('vx', 'vy'))
-    t2 = time.perf_counter()
+    t2, c2 = time.perf_counter(), time.process_time()
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     return {'samples': int(len(s)), 'demonstrations': int(e.max() + 1), 'variant': variant,
             'resolve_s': round(t1 - t0, 2), 'retrain_s': round(t2 - t1, 2),
-            'total_s': round(t2 - t0, 2), 'peak_mb': round(peak_mb),
+            'total_s': round(t2 - t0, 2), 'cpu_s': round(c2 - c0, 2), 'peak_mb': round(peak_mb),
             'conflict_clusters': len(res.conflict_clusters_),
             'removed': int((~res.keep_).sum())}
 
 
-def run_pipeline():
+def children_cpu():
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def run_pipeline(*options):
     from umanip_ros.core.evaluation.experiment import write_demonstration_bags
     from umanip_ros.core.task.scenario import load_scenario
     from umanip_ros.core.teleop.teacher import generate_demonstrations
@@ -65,14 +71,15 @@ def run_pipeline():
     with tempfile.TemporaryDirectory() as tmp:
         session, out = os.path.join(tmp, 'session'), os.path.join(tmp, 'out')
         write_demonstration_bags(generate_demonstrations(scenario, n=10), scenario, session)
-        t0 = time.perf_counter()
-        subprocess.run([sys.executable, '-m', 'umanip_ros.cli', 'curate', session, '--out', out],
-                       check=True, capture_output=True)
-        total = time.perf_counter() - t0
+        t0, c0 = time.perf_counter(), children_cpu()
+        subprocess.run([sys.executable, '-m', 'umanip_ros.cli', 'curate', session, '--out', out,
+                        *options], check=True, capture_output=True)
+        total, cpu = time.perf_counter() - t0, children_cpu() - c0
         with open(os.path.join(out, 'report.json')) as f:
             report = json.load(f)
-    return {'samples': report['counts']['samples'], 'wall_s': round(total, 2),
-            'durations': report['durations']}
+    return {'samples': report['counts']['samples'], 'options': list(options),
+            'wall_s': round(total, 2), 'cpu_s': round(cpu, 2),
+            'durations': {k: round(v, 2) for k, v in report['durations'].items()}}
 
 
 def run_warm():
@@ -82,14 +89,15 @@ def run_warm():
     resolver = ConflictResolver(warm_start=True)
     t0 = time.perf_counter()
     resolver.fit(s[e < last], a[e < last], e[e < last])
-    t1 = time.perf_counter()
+    t1, c1 = time.perf_counter(), time.process_time()
     resolver.fit(s, a, e)
-    t2 = time.perf_counter()
+    t2, c2 = time.perf_counter(), time.process_time()
     cold = ConflictResolver().fit(s, a, e)
-    t3 = time.perf_counter()
+    t3, c3 = time.perf_counter(), time.process_time()
     return {'samples': int(len(s)), 'demonstrations': int(last + 1),
             'first_s': round(t1 - t0, 2), 'one_more_warm_s': round(t2 - t1, 2),
-            'one_more_cold_s': round(t3 - t2, 2),
+            'one_more_cold_s': round(t3 - t2, 2), 'one_more_warm_cpu_s': round(c2 - c1, 2),
+            'one_more_cold_cpu_s': round(c3 - c2, 2),
             'same_decisions': bool((cold.keep_ == resolver.keep_).all())}
 
 
@@ -110,7 +118,9 @@ def latency():
 def child(kind, arg):
     result = {'size': lambda: run_size(int(arg), 'consistent'),
               'paper': lambda: run_size(int(arg), 'paper'),
-              'pipeline': run_pipeline, 'warm': run_warm, 'latency': latency}[kind]()
+              'pipeline': run_pipeline,
+              'pipeline_lean': lambda: run_pipeline('--no-plots', '--no-raw-policy'),
+              'warm': run_warm, 'latency': latency}[kind]()
     print(json.dumps(result))
 
 
@@ -130,23 +140,29 @@ def main():
         return child(*args.child)
 
     results = {'sizes': []}
+    print(f'load average at the start: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores '
+          '(CPU seconds are what a wall clock gives on an idle machine: single-threaded work)')
     print(f'{"samples":>9s} {"demos":>6s} {"resolve s":>10s} {"retrain s":>10s} '
-          f'{"total s":>8s} {"peak MB":>8s} {"clusters":>8s} {"removed":>8s}', flush=True)
+          f'{"total s":>8s} {"CPU s":>6s} {"peak MB":>8s} {"clusters":>8s} {"removed":>8s}',
+          flush=True)
     for n in args.sizes:
         r = spawn('size', n)
         results['sizes'].append(r)
         print(f'{r["samples"]:>9d} {r["demonstrations"]:>6d} {r["resolve_s"]:>10.2f} '
-              f'{r["retrain_s"]:>10.2f} {r["total_s"]:>8.2f} {r["peak_mb"]:>8d} '
-              f'{r["conflict_clusters"]:>8d} {r["removed"]:>8d}', flush=True)
-    r = spawn('pipeline')
-    results['pipeline_10_demos'] = r
-    print(f'\numanip curate on 10 demonstrations from bags ({r["samples"]} samples), a new '
-          f'process: {r["wall_s"]:.2f} s wall clock; stages: {r["durations"]}', flush=True)
+              f'{r["retrain_s"]:>10.2f} {r["total_s"]:>8.2f} {r["cpu_s"]:>6.2f} '
+              f'{r["peak_mb"]:>8d} {r["conflict_clusters"]:>8d} {r["removed"]:>8d}', flush=True)
+    for kind in ('pipeline', 'pipeline_lean'):
+        r = spawn(kind)
+        results[kind + '_10_demos'] = r
+        print(f'\numanip curate {" ".join(r["options"])} on 10 demonstrations from bags '
+              f'({r["samples"]} samples), a new process: {r["wall_s"]:.2f} s wall clock, '
+              f'{r["cpu_s"]:.2f} s CPU; stages (wall): {r["durations"]}', flush=True)
     r = spawn('warm')
     results['warm_start'] = r
     print(f'one more demonstration ({r["demonstrations"]}th, {r["samples"]} samples in all) '
-          f'with warm_start: {r["one_more_warm_s"]:.2f} s (from scratch '
-          f'{r["one_more_cold_s"]:.2f} s; first fit {r["first_s"]:.2f} s; same decisions: '
+          f'with warm_start: {r["one_more_warm_s"]:.2f} s, {r["one_more_warm_cpu_s"]:.2f} s CPU '
+          f'(from scratch {r["one_more_cold_s"]:.2f} s, {r["one_more_cold_cpu_s"]:.2f} s CPU; '
+          f'first fit {r["first_s"]:.2f} s; same decisions: '
           f'{r["same_decisions"]})', flush=True)
     r = spawn('latency')
     results['inference'] = r
