@@ -98,7 +98,8 @@ def run_warm():
             'first_s': round(t1 - t0, 2), 'one_more_warm_s': round(t2 - t1, 2),
             'one_more_cold_s': round(t3 - t2, 2), 'one_more_warm_cpu_s': round(c2 - c1, 2),
             'one_more_cold_cpu_s': round(c3 - c2, 2),
-            'same_decisions': bool((cold.keep_ == resolver.keep_).all())}
+            'same_rejected': sorted(cold.rejected_) == sorted(resolver.rejected_),
+            'same_samples': round(float((cold.keep_ == resolver.keep_).mean()), 4)}
 
 
 def latency():
@@ -162,8 +163,9 @@ def main():
     print(f'one more demonstration ({r["demonstrations"]}th, {r["samples"]} samples in all) '
           f'with warm_start: {r["one_more_warm_s"]:.2f} s, {r["one_more_warm_cpu_s"]:.2f} s CPU '
           f'(from scratch {r["one_more_cold_s"]:.2f} s, {r["one_more_cold_cpu_s"]:.2f} s CPU; '
-          f'first fit {r["first_s"]:.2f} s; same decisions: '
-          f'{r["same_decisions"]})', flush=True)
+          f'first fit {r["first_s"]:.2f} s); the same demonstrations rejected as from '
+          f'scratch: {r["same_rejected"]}, the same keep decision for '
+          f'{100 * r["same_samples"]:.1f} % of the samples', flush=True)
     r = spawn('latency')
     results['inference'] = r
     print(f'policy inference, one state (numpy): BC {r["bc_us"]:.1f} us, '
