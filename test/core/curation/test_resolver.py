@@ -288,6 +288,20 @@ def test_warm_start_continues_from_the_previous_fit(make_waypoint_demos, around)
     assert np.mean(cold.keep_ == res.keep_) > 0.97
 
 
+def test_a_warm_fit_trains_warm_steps_in_every_pass(make_waypoint_demos, around):
+    s, a, e = make_waypoint_demos([around(k) for k in (1, -1, 1, -1, 1)])
+    steps = []
+    res = ConflictResolver(warm_start=True, warm_steps=40, **FAST,
+                           progress=lambda label, step, n, loss, eta: steps.append(n))
+    res.fit(s[e < 4], a[e < 4], e[e < 4])
+    assert min(steps) > 40
+    steps.clear()
+    res.fit(s, a, e)
+    assert set(steps) == {40} and len(res.passes_) >= 2
+    with pytest.raises(ConfigError, match='warm_steps'):
+        ConflictResolver(warm_steps=0).fit(s, a, e)
+
+
 def test_a_conflict_between_rejected_branches_is_resolved_too(make_waypoint_demos):
     # Five go above the obstacle; four go below, where two of them pass a second obstacle on
     # one side and two on the other, far from the kept route above.

@@ -294,12 +294,17 @@ class ConflictResolver:
     hidden, uncertainty_steps, batch_size, lr
         Passed to ``AleatoricUncertainty`` (``uncertainty_steps`` for each branch).
     refine_steps : int or None
-        Steps of each branch when training continues from the previous pass's networks (or, with
-        ``warm_start``, from the previous fit's); default a third of ``uncertainty_steps``.
+        Steps of each branch when training continues from the previous pass's networks; default
+        a third of ``uncertainty_steps``.
     warm_start : bool
         Start the first pass from the networks of the previous call to :meth:`fit` (the same
         state and action dimensions): curating a session again after one more demonstration
         costs a fraction of the first curation.
+    warm_steps : int or None
+        Steps of each branch in every pass of a warm-started fit; default a sixth of
+        ``uncertainty_steps``.  The networks start where the data were one demonstration ago,
+        so little training is left; on the shipped scenarios a sixth rejected the same
+        demonstrations as a third did (``scripts/benchmark.py`` measures it).
     random_state : int
     progress : callable, optional
         ``progress(label, step, steps, loss, eta_s)`` during training.
@@ -338,7 +343,7 @@ class ConflictResolver:
                  tau_factor=DEFAULTS.tau_factor, smoothing=1.0, separation=3.0,
                  rejoin_tol=None,
                  hidden=(64, 64), uncertainty_steps=DEFAULTS.uncertainty_steps, batch_size=256,
-                 lr=0.02, refine_steps=None, warm_start=False,
+                 lr=0.02, refine_steps=None, warm_start=False, warm_steps=None,
                  random_state=DEFAULTS.random_state, progress=None, log=None):
         self.tau = tau
         self.m = m
@@ -357,6 +362,7 @@ class ConflictResolver:
         self.lr = lr
         self.refine_steps = refine_steps
         self.warm_start = warm_start
+        self.warm_steps = warm_steps
         self.random_state = random_state
         self.progress = progress
         self.log = log
@@ -380,8 +386,9 @@ class ConflictResolver:
             checks.positive(self.separation, 'separation')
         for name in ('min_samples', 'max_passes', 'uncertainty_steps', 'batch_size'):
             checks.integer(getattr(self, name), name)
-        if self.refine_steps is not None:
-            checks.integer(self.refine_steps, 'refine_steps')
+        for name in ('refine_steps', 'warm_steps'):
+            if getattr(self, name) is not None:
+                checks.integer(getattr(self, name), name)
         if self.rejoin_tol is not None:
             checks.positive(self.rejoin_tol, 'rejoin_tol')
         checks.one_of(self.variant, 'variant', VARIANTS)
@@ -432,6 +439,8 @@ class ConflictResolver:
         if previous is not None and (previous.mean[0].in_features != zs.shape[1]
                                      or previous.mean[-1].out_features != za.shape[1]):
             previous = None
+        if previous is not None:
+            refine = self.warm_steps or max(steps // 6, 1)
         first_u = None
         for p in range(1 if paper else self.max_passes):
             idx = np.flatnonzero(keep)
