@@ -144,6 +144,31 @@ def test_batch_and_single_configuration_agree():
     assert iiwa7.jacobian(q.reshape(4, 5, 7)).shape == (4, 5, 6, 7)
 
 
+def test_quaternions_and_matrices_in_closed_form_match_scipy():
+    rotations = Rotation.random(500, random_state=6)
+    special = Rotation.from_quat([[0, 1, 0, 0], [1, 0, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1],
+                                  [0, 0.6, 0.8, 0]])
+    for r in [*rotations, *special]:
+        np.testing.assert_allclose(iiwa7.matrix_to_quaternion(r.as_matrix()),
+                                   r.as_quat(canonical=True), atol=1e-12)
+        np.testing.assert_allclose(iiwa7.quaternion_to_matrix(2.0 * r.as_quat()), r.as_matrix(),
+                                   atol=1e-12)
+    for bad in ([0, 0, 0, 0], [np.nan, 0, 0, 1], [1, 0, 0]):
+        with pytest.raises(DataError, match='quaternion'):
+            iiwa7.quaternion_to_matrix(bad)
+
+
+def test_a_tool_offset_moves_the_pose_along_the_flange_axes():
+    q = iiwa7.Q_REST
+    flange, quat = iiwa7.forward_kinematics(q)
+    tcp, tcp_quat = iiwa7.forward_kinematics(q, tool_offset=[0.0, 0.0, 0.08])
+    # Tool down: the flange's z points down, so a stylus 8 cm along it ends 8 cm lower.
+    np.testing.assert_allclose(tcp - flange, [0.0, 0.0, -0.08], atol=1e-3)
+    np.testing.assert_allclose(tcp_quat, quat)
+    batch, _ = iiwa7.forward_kinematics(np.stack([q, q]), tool_offset=[0.0, 0.0, 0.08])
+    np.testing.assert_allclose(batch, [tcp, tcp], atol=1e-12)
+
+
 def test_jacobian_matches_finite_differences():
     eps = 1e-6
     for q in _random_q(10, seed=3):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from umanip_ros.core.data import bag_reader
-from umanip_ros.core.data.schema import POSE_TYPE, typestore
+from umanip_ros.core.data.bag_writer import pose_cdr
 from umanip_ros.core.errors import BagFormatError, ConfigError
 from umanip_ros.core.teleop.recording import default_session_name, RECORDING_DIR, RecordingSession
 
@@ -18,17 +18,7 @@ MS = 1_000_000
 
 
 def _pose_cdr(t_ns, x):
-    ts = typestore()
-    types = ts.types
-    msg = types[POSE_TYPE](
-        header=types['std_msgs/msg/Header'](
-            stamp=types['builtin_interfaces/msg/Time'](sec=t_ns // 10 ** 9,
-                                                       nanosec=t_ns % 10 ** 9),
-            frame_id='lbr_link_0'),
-        pose=types['geometry_msgs/msg/Pose'](
-            position=types['geometry_msgs/msg/Point'](x=x, y=0.0, z=0.3),
-            orientation=types['geometry_msgs/msg/Quaternion'](x=1.0, y=0.0, z=0.0, w=0.0)))
-    return bytes(ts.serialize_cdr(msg, POSE_TYPE))
+    return pose_cdr(t_ns, [x, 0.0, 0.3, 1.0, 0.0, 0.0, 0.0])
 
 
 def _record(session, n, t0_ns, vx=0.05):

@@ -9,6 +9,7 @@ the QoS profiles its topics' publishers offered and the ROS distribution
 """
 
 from collections import Counter
+import functools
 import logging
 from pathlib import Path
 import shutil
@@ -78,6 +79,27 @@ def _stamp(t_ns):
     return t
 
 
+@functools.cache
+def _pose_factory():
+    """``make(t_ns, pose7, frame_id)``: a typestore PoseStamped stamped ``t_ns``."""
+    types = typestore().types
+    header, stamp = types['std_msgs/msg/Header'], types['builtin_interfaces/msg/Time']
+    pose_stamped, pose = types[POSE_TYPE], types['geometry_msgs/msg/Pose']
+    point, quat = types['geometry_msgs/msg/Point'], types['geometry_msgs/msg/Quaternion']
+    return lambda t, v, frame: pose_stamped(
+        header=header(stamp=stamp(sec=t // 1_000_000_000, nanosec=t % 1_000_000_000),
+                      frame_id=frame),
+        pose=pose(position=point(x=v[0], y=v[1], z=v[2]),
+                  orientation=quat(x=v[3], y=v[4], z=v[5], w=v[6])))
+
+
+def pose_cdr(t_ns, pose7, frame_id=POSE_FRAME):
+    """A pose (``x y z qx qy qz qw``) as the CDR bytes of a PoseStamped stamped ``t_ns``: what a
+    subscriber receives, and what :meth:`RecordingSession.record_pose` takes."""
+    msg = _pose_factory()(_stamp(t_ns), _vector(pose7, 7, 'pose7').tolist(), str(frame_id))
+    return bytes(typestore().serialize_cdr(msg, POSE_TYPE))
+
+
 class DemoBagWriter:
     """Writes one demonstration bag, message by message.
 
@@ -132,15 +154,7 @@ class DemoBagWriter:
         twist, vector3 = self._ts.types[COMMAND_TYPE], self._ts.types['geometry_msgs/msg/Vector3']
         self._make_twist = lambda v: twist(linear=vector3(x=v[0], y=v[1], z=v[2]),
                                            angular=vector3(x=v[3], y=v[4], z=v[5]))
-        types = self._ts.types
-        header, stamp = types['std_msgs/msg/Header'], types['builtin_interfaces/msg/Time']
-        pose_stamped, pose = types[POSE_TYPE], types['geometry_msgs/msg/Pose']
-        point, quat = types['geometry_msgs/msg/Point'], types['geometry_msgs/msg/Quaternion']
-        self._make_pose = lambda t, v, frame: pose_stamped(
-            header=header(stamp=stamp(sec=t // 1_000_000_000, nanosec=t % 1_000_000_000),
-                          frame_id=frame),
-            pose=pose(position=point(x=v[0], y=v[1], z=v[2]),
-                      orientation=quat(x=v[3], y=v[4], z=v[5], w=v[6])))
+        self._make_pose = _pose_factory()
 
     def __enter__(self):
         return self

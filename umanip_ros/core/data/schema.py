@@ -34,6 +34,7 @@ that needs a topic name does not pay for it.
 from dataclasses import dataclass
 import functools
 from pathlib import PurePath
+import re
 
 from umanip_ros.core.errors import ConfigError
 
@@ -57,6 +58,29 @@ COMMAND_TYPES = (COMMAND_TYPE, 'geometry_msgs/msg/TwistStamped')
 BASE_FRAME = 'lbr_link_0'
 EE_FRAME = 'lbr_link_ee'
 POSE_FRAME = BASE_FRAME
+
+#: The driver's launch argument ``robot_name``: its namespace and the prefix of its frames and
+#: joints.  Every name above is that of the default, ``lbr``.
+ROBOT_NAME = 'lbr'
+_ROBOT_NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
+
+
+def robot_names(robot_name=ROBOT_NAME):
+    """The names the driver derives from ``robot_name``, and the pose topic beside them.
+
+    Returns
+    -------
+    dict
+        ``joint_states`` and ``pose`` (topics), ``base_frame``, ``ee_frame`` and ``joints``
+        (the seven joint names, A1 first).
+    """
+    if not isinstance(robot_name, str) or not _ROBOT_NAME.match(robot_name):
+        raise ConfigError(f"parameter 'robot_name' must be a ROS name (a letter, then letters, "
+                          f'digits or _), got {robot_name!r}')
+    return {'joint_states': f'/{robot_name}/joint_states', 'pose': f'/{robot_name}/state/pose',
+            'base_frame': f'{robot_name}_link_0', 'ee_frame': f'{robot_name}_link_ee',
+            'joints': tuple(f'{robot_name}_A{i}' for i in range(1, 8))}
+
 
 POSE_FIELDS = ('x', 'y', 'z', 'qx', 'qy', 'qz', 'qw')
 TWIST_FIELDS = ('vx', 'vy', 'vz', 'wx', 'wy', 'wz')

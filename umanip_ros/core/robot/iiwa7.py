@@ -172,13 +172,16 @@ def ee_transform(q):
     return position, rotation
 
 
-def forward_kinematics(q):
-    """Pose of ``lbr_link_ee`` in ``lbr_link_0``.
+def forward_kinematics(q, tool_offset=None):
+    """Pose of ``lbr_link_ee`` (or of a tool point fixed to it) in ``lbr_link_0``.
 
     Parameters
     ----------
     q : array_like, shape (..., 7)
         Joint positions in rad.
+    tool_offset : array_like, shape (3,), optional
+        The tool centre point in ``lbr_link_ee``, m; the pose is the TCP's (same orientation as
+        the flange).  None: the flange.
 
     Returns
     -------
@@ -188,6 +191,10 @@ def forward_kinematics(q):
         (x, y, z, w), the sign chosen with w >= 0.
     """
     position, rotation = ee_transform(q)
+    if tool_offset is not None:
+        position = position + rotation @ np.asarray(tool_offset, dtype=np.float64)
+    if rotation.ndim == 2:
+        return position, matrix_to_quaternion(rotation)
     quat = Rotation.from_matrix(rotation.reshape(-1, 3, 3)).as_quat(canonical=True)
     return position, quat.reshape(rotation.shape[:-2] + (4,))
 
@@ -204,6 +211,56 @@ def bag_source(command_topic=COMMAND_TOPIC, pose_topic=POSE_TOPIC,
     """Where a bag of this arm holds its samples; a bag without ``pose_topic`` gives the poses
     from its joint states on ``joint_topic`` by :func:`forward_kinematics`."""
     return BagSource(command_topic, pose_topic, joint_topic, JOINT_NAMES, pose_fields)
+
+
+def matrix_to_quaternion(rotation):
+    """The quaternion (x, y, z, w), w >= 0, of one rotation matrix (3, 3).
+
+    Shepperd's method in plain floats: ``ee_pose`` and the senders convert one pose per control
+    cycle, where scipy's per-call overhead is most of the cost.
+    """
+    (a, b, c), (d, e, f), (g, h, i) = np.asarray(rotation, dtype=np.float64).tolist()
+    trace = a + e + i
+    if trace >= max(a, e, i):
+        s = 2.0 * math.sqrt(max(1.0 + trace, 0.0))
+        quat = ((h - f) / s, (c - g) / s, (d - b) / s, 0.25 * s)
+    elif a >= e and a >= i:
+        s = 2.0 * math.sqrt(max(1.0 + a - e - i, 0.0))
+        quat = (0.25 * s, (b + d) / s, (c + g) / s, (h - f) / s)
+    elif e >= i:
+        s = 2.0 * math.sqrt(max(1.0 - a + e - i, 0.0))
+        quat = ((b + d) / s, 0.25 * s, (f + h) / s, (c - g) / s)
+    else:
+        s = 2.0 * math.sqrt(max(1.0 - a - e + i, 0.0))
+        quat = ((c + g) / s, (f + h) / s, 0.25 * s, (d - b) / s)
+    quat = np.array(quat)
+    quat /= math.sqrt(float(np.dot(quat, quat)))
+    # One of the two equal quaternions of a rotation: w >= 0 (scipy's canonical choice; at
+    # w == 0 the first non-zero component is made positive).
+    nonzero = quat[np.abs(quat) > 1e-12]
+    if quat[3] < 0.0 or (quat[3] == 0.0 and nonzero.size and nonzero[0] < 0.0):
+        quat = -quat
+    return quat
+
+
+def quaternion_to_matrix(quat):
+    """The rotation matrix (3, 3) of a quaternion (x, y, z, w), normalised first.
+
+    Raises
+    ------
+    DataError
+        The quaternion is not 4 finite numbers of non-zero norm.
+    """
+    v = np.asarray(quat, dtype=np.float64).reshape(-1)
+    norm = math.sqrt(float(np.dot(v, v))) if v.shape == (4,) else 0.0
+    if not math.isfinite(norm) or norm < 1e-9:
+        raise DataError(f'quaternion: expected 4 finite numbers (x, y, z, w) of non-zero norm, '
+                        f'got {np.asarray(quat).tolist()!r}')
+    x, y, z, w = (v / norm).tolist()
+    return np.array([
+        [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - z * w), 2.0 * (x * z + y * w)],
+        [2.0 * (x * y + z * w), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - x * w)],
+        [2.0 * (x * z - y * w), 2.0 * (y * z + x * w), 1.0 - 2.0 * (x * x + y * y)]])
 
 
 def jacobian(q):
