@@ -7,3 +7,4 @@ replay:
     rate: 1.0             # speed factor: 2.0 plays twice as fast
     loop: false           # start again after the last message, until stopped
     start_delay: 1.0      # s between start-up and the first message (for discovery)
+    relay_node: /teleop_relay   # takes the arm from this relay while commands play; '' for none

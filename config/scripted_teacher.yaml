@@ -9,9 +9,10 @@ scripted_teacher:
     first_index: 0              # index of the first demonstration
     sim_node: /iiwa_sim         # its start_xy + reset put the arm at the start; "" for none
     poll_rate_hz: 100.0         # how often the emulated driver polls the device (Hz)
-    linear_scale: 0.15          # driver linear_scale: twist = counts / full_scale * this (m/s)
+    linear_scale: 1.0           # driver linear_scale: twist = counts / full_scale * this
+    command_scale: 0.1          # m/s at the robot per unit of twist (the relay's linear_scale)
     full_scale: 512.0           # driver full_scale (counts per normalised axis)
-    max_counts: 350             # where the puck saturates (counts)
+    max_counts: 512             # where the puck saturates (counts): full deflection reads 1.0
     event_rate_hz: 50.0         # mean device event rate while the puck is pushed (Hz)
     event_jitter: 0.4           # relative jitter of the event intervals, in [0, 1)
     noise_counts: 3.0           # std of the axis noise (counts)

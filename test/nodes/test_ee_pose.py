@@ -56,11 +56,14 @@ def test_yaml_matches_declared_defaults(ros_graph, declared_defaults):
     assert yaml.safe_load(text) == {'ee_pose': {'ros__parameters': declared_defaults(node)}}
 
 
-def test_bad_configuration_raises(ros_graph):
+@pytest.mark.parametrize('name, value', [('joint_names', ['a', 'b']),
+                                         ('tool_offset', [0.0, 0.1]),
+                                         ('robot_name', 'my arm')])
+def test_bad_configuration_raises(ros_graph, name, value):
     graph = ros_graph()
-    with pytest.raises(ConfigError, match='joint_names'):
+    with pytest.raises(ConfigError, match=name):
         EndEffectorPublisher(context=graph.context,
-                             parameter_overrides=[Parameter('joint_names', value=['a', 'b'])])
+                             parameter_overrides=[Parameter(name, value=value)])
 
 
 def test_pose_matches_pybullet_and_keeps_the_stamp(pose_graph):
@@ -111,3 +114,29 @@ def test_bad_joint_states_are_skipped_and_the_node_stays_up(pose_graph):
     assert set(poses.by_stamp) == {4}
     position, quat = iiwa7.forward_kinematics(q)
     assert np.allclose(poses.by_stamp[4][:3], position)
+
+
+def test_robot_name_and_tool_offset_make_it_fit_another_set_up(ros_graph):
+    # A driver launched with robot_name:=arm and a stylus 8 cm along the flange's z.
+    graph = ros_graph()
+    graph.add(EndEffectorPublisher(context=graph.context, parameter_overrides=[
+        Parameter('robot_name', value='arm'), Parameter('tool_offset', value=[0.0, 0.0, 0.08])]))
+    probe = graph.probe('probe')
+    pub = probe.create_publisher(JointState, '/arm/joint_states', 10)
+    got = []
+    probe.create_subscription(PoseStamped, '/arm/state/pose', got.append,
+                              qos_profile_sensor_data)
+    graph.wait_for(lambda: probe.count_subscribers('/arm/joint_states') > 0 and
+                   probe.count_publishers('/arm/state/pose') > 0, 10.0, 'ee_pose as arm')
+    q = iiwa7.Q_REST
+    names = [f'arm_A{i}' for i in range(1, 8)]
+
+    def publish():
+        pub.publish(convert.arrays_to_joint_state(names, q, q * 0, 7))
+        return got
+    graph.wait_for(publish, 5.0, 'a pose of the arm')
+    assert got[0].header.frame_id == 'arm_link_0'
+    flange, _ = iiwa7.forward_kinematics(q)
+    position = convert.pose_to_array(got[0])[:3]
+    # The tool points down here: the TCP lies 8 cm below the flange.
+    np.testing.assert_allclose(position - flange, [0.0, 0.0, -0.08], atol=1e-3)

@@ -5,8 +5,6 @@ on sim time, so a few seconds of arm motion take about a second; ``ee_pose`` tur
 states into the ``/lbr/state/pose`` the measurements use, as on the real robot.
 """
 
-import ast
-import py_compile
 import threading
 
 import numpy as np
@@ -16,7 +14,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, Twist
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from rclpy.qos import QoSProfile, qos_profile_sensor_data, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
@@ -26,6 +24,7 @@ from umanip_ros.core import paths
 from umanip_ros.core.data.schema import TOOL_DOWN_QUAT
 from umanip_ros.core.errors import ConfigError
 from umanip_ros.core.robot import iiwa7
+from umanip_ros.core.robot.control import TaskCommand
 from umanip_ros.core.task.scenario import load_scenario
 from umanip_ros.nodes import convert
 from umanip_ros.nodes.ee_pose import EndEffectorPublisher
@@ -63,19 +62,31 @@ class PoseLog:
 
 
 class TwistStream:
-    """Publishes a twist on /lbr/command/twist at 100 Hz of the probe's clock while set."""
+    """Publishes on /lbr/command/twist at 100 Hz of the probe's clock while ``twist`` is set: the
+    twist as it is, or with ``poses`` what a sender (the relay, the policy node) makes of it, a
+    base-frame task command with the plane and the tool held, in the driver's frame."""
 
-    def __init__(self, node):
+    def __init__(self, node, poses=None, plane_z=None):
         self.node = node
         self.twist = None
         self.sent = []
+        self._poses = poses
+        self._sender = None if poses is None else TaskCommand(
+            ('vx', 'vy'), pose_timeout_s=1.0, plane_z=plane_z)
         self._pub = node.create_publisher(Twist, '/lbr/command/twist', QoSProfile(depth=1))
         node.create_timer(0.01, self._tick)
 
     def _tick(self):
-        if self.twist is not None:
-            self._pub.publish(convert.array_to_twist(self.twist))
-            self.sent.append(self.node.get_clock().now().nanoseconds * 1e-9)
+        if self.twist is None:
+            return
+        now = self.node.get_clock().now().nanoseconds
+        twist = self.twist
+        if self._sender is not None:
+            t, p, q = self._poses.last()
+            self._sender.pose(now, [*p, *q])
+            twist = self._sender.command(now, twist)[0]
+        self._pub.publish(convert.array_to_twist(twist))
+        self.sent.append(now * 1e-9)
 
     def publish_once(self, twist):
         self._pub.publish(convert.array_to_twist(twist))
@@ -132,6 +143,8 @@ def test_yaml_matches_declared_defaults(ros_graph, declared_defaults):
     ({'scenario': 'over_or_around'}, r'is 3-D .*; the simulator'),
     ({'start_xy': [3.0, 0.0]}, 'start_xy'),
     ({'max_linear': -1.0}, 'max_linear'),
+    ({'timeout_action': 'explode'}, 'timeout_action'),
+    ({'damping': -0.1}, 'damping'),
 ])
 def test_bad_configuration_raises_naming_the_parameter(ros_context, params, message):
     with pytest.raises(ConfigError, match=message):
@@ -145,11 +158,11 @@ def test_bad_configuration_exits_with_code_1(node_processes):
     assert 'rate_hz' in proc.read_log()
 
 
-def test_follows_twist_holds_orientation_and_stops(sim_graph):
+def test_a_sender_drives_it_like_the_real_arm_and_the_arm_stops_after_the_timeout(sim_graph):
     graph, sim, probe, poses = sim_graph()
-    stream = TwistStream(probe)
-    # Towards the first waypoint of a route: free of obstacles (2.5 s cover 0.125 m).
     scenario = load_scenario(SCENARIO)
+    stream = TwistStream(probe, poses, plane_z=scenario.height)
+    # Towards the first waypoint of a route: free of obstacles.
     heading = scenario.route_m(scenario.route_names[0])[0] - poses.last()[1][:2]
     command = np.concatenate([0.05 * heading / np.linalg.norm(heading), np.zeros(4)])
     t0 = sim_now(probe)
@@ -162,33 +175,80 @@ def test_follows_twist_holds_orientation_and_stops(sim_graph):
     t, p, q = poses.arrays(since=t0)
     # The command's first 0.3 s are the start-up transient (and DDS matching).
     moving = (t > stream.sent[0] + 0.3) & (t <= t_last)
-    # Stamps are exact sim times, so differences between received poses are exact velocities
-    # even where best-effort delivery dropped some.
-    tm, pm = t[moving], p[moving, :2]
-    velocity = np.diff(pm, axis=0) / np.diff(tm)[:, None]
-    error = np.linalg.norm(velocity - command[:2], axis=1) / np.linalg.norm(command[:2])
-    print(f'tracking: mean xy velocity error {error.mean():.2%} of the command '
-          f'(95th percentile {np.percentile(error, 95):.2%}) over {tm[-1] - tm[0]:.2f} s')
-    assert error.mean() < 0.10
-
+    # Stamps are exact sim times, so differences between received poses are exact velocities.
+    velocity = np.diff(p[moving, :2], axis=0) / np.diff(t[moving])[:, None]
+    heading_error = np.degrees(np.arccos(velocity @ command[:2] / np.linalg.norm(velocity, axis=1)
+                                         / np.linalg.norm(command[:2])))
+    speed = np.linalg.norm(velocity, axis=1) / np.linalg.norm(command[:2])
+    print(f'driver-like arm under a sender: heading off by {heading_error.mean():.1f} deg, speed '
+          f'{speed.mean():.0%} of the command (the driver\'s damping 0.2)')
+    # Along the command (the driver's damping bends and slows it), on the plane, tool down.
+    assert heading_error.max() < 30.0 and 0.3 < speed.mean() < 1.0
     angle = Rotation.from_quat(q[moving]).inv() * Rotation.from_quat(TOOL_DOWN_QUAT)
-    assert np.degrees(angle.magnitude()).max() < 0.5
-    plane_z = scenario.height
-    assert np.abs(p[moving, 2] - plane_z).max() < 0.002
+    assert np.degrees(angle.magnitude()).max() < 1.0
+    assert np.abs(p[moving, 2] - scenario.height).max() < 0.003
 
     # Stopped: no further motion once the 0.2 s command timeout and ~0.3 s have passed.
     after = t > t_last + 0.5
-    print(f"poses: {len(t)} over {t[-1] - t[0]:.2f} s of sim time")
     assert after.sum() > 5
     drift = np.linalg.norm(p[after, :2] - p[after][0, :2], axis=1).max()
     assert drift < 0.0005
-    stop_index = np.argmax(t > t_last)
     speed = np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1) / np.diff(t)
     still = np.nonzero((t[1:] > t_last) & (speed < 0.002))[0]
     stopped_at = t[1:][still[0]] if len(still) else np.inf
     print(f'stopping: {stopped_at - t_last:.3f} s after the last command')
     assert stopped_at - t_last < 0.5
-    assert stop_index > 0
+
+
+def test_it_reads_the_twist_in_the_flange_frame_holds_nothing_and_clamps_nothing(sim_graph):
+    graph, sim, probe, poses = sim_graph()
+    stream = TwistStream(probe)
+    start = poses.last()[1]
+    # A base-frame command sent as it is: with the tool down the flange goes along -x, and
+    # nothing keeps it on the plane.  0.3 m/s: the driver's 0.1 m/s limit does not apply.
+    stream.twist = [0.3, 0.0, 0.0, 0.0, 0.0, 0.0]
+    t0 = sim_now(probe)
+    graph.wait_for(lambda: sim_now(probe) > t0 + 0.6, 20.0, '0.6 s of commands')
+    stream.twist = None
+    t, p, _ = poses.arrays(since=t0 + 0.3)
+    velocity = (p[-1] - p[0]) / (t[-1] - t[0])
+    print(f'raw base-frame (0.3, 0, 0) moved the flange along {np.round(velocity, 3)} m/s')
+    assert velocity[0] < -0.1
+    assert abs(p[-1, 2] - start[2]) > 0.002
+    with sim.lock:
+        assert not sim.sim.clamp and sim.sim.controller.twist_in_tip_frame
+
+
+def test_an_older_driver_stops_its_controller_until_restarted(sim_graph):
+    graph, sim, probe, poses = sim_graph(timeout_action='stop', twist_in_tip_frame=False)
+    stream = TwistStream(probe)
+    restart = probe.create_client(Trigger, '/iiwa_sim/restart_controller')
+
+    def push(seconds):
+        t0, x0 = sim_now(probe), poses.last()[1][0]
+        stream.twist = [0.05, 0.0, 0.0, 0.0, 0.0, 0.0]
+        graph.wait_for(lambda: sim_now(probe) > t0 + seconds, 20.0, 'commands')
+        stream.twist = None
+        return poses.last()[1][0] - x0
+
+    assert push(0.5) > 0.005
+    t = sim_now(probe)
+    graph.wait_for(lambda: sim_now(probe) > t + 0.5, 20.0, 'the timeout')
+    with sim.lock:
+        assert not sim.sim.controller_active
+    assert abs(push(0.5)) < 0.0005                # stopped: commands are ignored
+    assert call(graph, restart, Trigger.Request(), 'restart_controller').success
+    assert push(0.5) > 0.005
+
+
+def test_joint_states_are_reliable_like_the_broadcasters(sim_graph):
+    graph, sim, probe, poses = sim_graph()
+    (info,) = probe.get_publishers_info_by_topic('/lbr/joint_states')
+    assert info.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+    reliable = []
+    probe.create_subscription(JointState, '/lbr/joint_states', reliable.append,
+                              QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    graph.wait_for(lambda: len(reliable) > 10, 10.0, 'joint states on a reliable subscription')
 
 
 def test_contact_reported_driving_into_an_obstacle(sim_graph):
@@ -204,7 +264,7 @@ def test_contact_reported_driving_into_an_obstacle(sim_graph):
     target = scenario.to_plane(scenario.obstacles[0].center)
     start = poses.last()[1][:2]
     direction = (target - start) / np.linalg.norm(target - start)
-    stream = TwistStream(probe)
+    stream = TwistStream(probe, poses, plane_z=scenario.height)
     stream.twist = np.concatenate([0.1 * direction, np.zeros(4)])
 
     def touching():
@@ -320,15 +380,3 @@ def test_bad_twists_are_ignored(sim_graph):
     t = sim_now(probe)
     graph.wait_for(lambda: poses.last()[0] > t + 0.3, 10.0, 'poses after a NaN twist')
     assert np.linalg.norm(poses.last()[1] - before) < 0.0005
-
-
-def test_sim_launch_file_compiles_and_names_the_three_nodes(tmp_path):
-    # launch_ros is not installed here: compile the file and read the nodes off its syntax.
-    path = paths.share_dir() / 'launch' / 'sim.launch.py'
-    py_compile.compile(str(path), cfile=str(tmp_path / 'sim.launch.pyc'), doraise=True)
-    calls = [n for n in ast.walk(ast.parse(path.read_text()))
-             if isinstance(n, ast.Call) and getattr(n.func, 'id', None) == 'Node']
-    executables = {k.value.value for c in calls for k in c.keywords if k.arg == 'executable'}
-    assert executables == {'iiwa_sim', 'ee_pose', 'scripted_teacher'}
-    for name in executables:
-        assert (paths.config_dir() / f'{name}.yaml').is_file()

@@ -1,4 +1,5 @@
-"""The ``policy`` node over real DDS: clamp, watchdog, bad poses, ~/enable, bad models."""
+"""The ``policy`` node over real DDS: clamp, watchdog, bad poses, ~/enable, bad models, and a
+base-frame policy on the driver-like simulator that reads twists in the flange frame."""
 
 import json
 import math
@@ -14,10 +15,13 @@ from rclpy.qos import QoSProfile
 from std_srvs.srv import SetBool
 
 from umanip_ros.core import paths
-from umanip_ros.core.data.schema import COMMAND_TOPIC, POSE_TOPIC
+from umanip_ros.core.data.schema import COMMAND_TOPIC, POSE_TOPIC, TOOL_DOWN_QUAT
 from umanip_ros.core.policy import BCPolicy, load_policy
 from umanip_ros.core.robot.control import clamp_twist
+from umanip_ros.core.task.scenario import load_scenario
 from umanip_ros.nodes import convert
+from umanip_ros.nodes.ee_pose import EndEffectorPublisher
+from umanip_ros.nodes.iiwa_sim import IiwaSimulator
 from umanip_ros.nodes.policy import DEFAULTS, PolicyRunner
 
 MAX_LINEAR = 0.1
@@ -54,7 +58,7 @@ class Probe:
             return [(t, c) for t, c in self.commands if t > after]
 
     def send_pose(self, x, y, frame='lbr_link_0'):
-        self.pose.publish(convert.array_to_pose([x, y, 0.3, 1.0, 0.0, 0.0, 0.0], time.time_ns(),
+        self.pose.publish(convert.array_to_pose([x, y, 0.3, *TOOL_DOWN_QUAT], time.time_ns(),
                                                 frame))
 
     def set_enabled(self, on):
@@ -67,7 +71,9 @@ class Probe:
 def policy_graph(ros_graph, model):
     def make(**params):
         graph = ros_graph()
-        values = {'model_path': str(model), 'pose_timeout': 0.2, **params}
+        # A base-frame driver and the plane at the poses' height: the command is the action.
+        values = {'model_path': str(model), 'pose_timeout': 0.2, 'enabled': True,
+                  'relay_node': '', 'twist_in_tip_frame': False, 'plane_z': 0.3, **params}
         node = graph.add(PolicyRunner(context=graph.context, parameter_overrides=[
             Parameter(k, value=v) for k, v in values.items()]))
         probe = Probe(graph)
@@ -135,10 +141,10 @@ def test_enable_stops_and_starts_the_commands(policy_graph):
     time.sleep(0.3)
     assert probe.received() == [] and node.stats['published'] == 0
     reply = probe.set_enabled(True)
-    assert reply.success and reply.message == 'enabled' and node.enabled
+    assert reply.success and reply.message.startswith('enabled') and node.enabled
     graph.wait_for(lambda: len(probe.received()) >= 5, 5.0, 'commands once enabled')
     reply = probe.set_enabled(False)
-    assert reply.success and node.get_parameter('enabled').value is False
+    assert reply.success and reply.message.startswith('disabled') and not node.enabled
     t_off = time.time_ns()
     time.sleep(0.3)
     assert not probe.received()[-1][1].any()     # the last command is the zero sent on disabling
@@ -160,3 +166,48 @@ def test_a_missing_or_bad_model_exits_with_code_1(node_processes, tmp_path, case
     assert proc.wait(timeout=60) == 1
     log = proc.read_log()
     assert 'cannot start' in log and needle in log, log
+
+
+class _Towards:
+    """A stand-in policy: always the same base-frame action, here towards the goal (-x)."""
+
+    state_names_ = ('x', 'y')
+    action_names_ = ('vx', 'vy')
+
+    def predict(self, state):
+        return np.array([-0.05, 0.0])
+
+
+@pytest.mark.parametrize('tip_frame', [True, False], ids=['tip-frame sender', 'base-frame sender'])
+def test_a_base_frame_policy_drives_the_tip_frame_driver_the_right_way(ros_graph, tip_frame):
+    # The driver-like simulator reads twists in the flange frame (its default, as the current
+    # driver's); the policy's action is in the base frame, the frame of the poses it learnt from.
+    scenario = load_scenario('one_obstacle')
+    graph = ros_graph()
+    graph.add(IiwaSimulator(context=graph.context, parameter_overrides=[
+        Parameter('scenario', value='one_obstacle'), Parameter('publish_clock', value=True),
+        Parameter('real_time_factor', value=2.0)]))
+    graph.add(EndEffectorPublisher(context=graph.context))
+    probe = graph.probe('probe', sim_time=True)
+    poses = []
+    probe.create_subscription(PoseStamped, POSE_TOPIC,
+                              lambda m: poses.append(convert.pose_to_array(m)), 10)
+    graph.wait_for(lambda: poses, 10.0, 'poses')
+    start = poses[-1]
+    graph.add(PolicyRunner(policy=_Towards(), context=graph.context, parameter_overrides=[
+        Parameter('use_sim_time', value=True), Parameter('enabled', value=True),
+        Parameter('relay_node', value=''), Parameter('plane_z', value=scenario.height),
+        Parameter('twist_in_tip_frame', value=tip_frame)]))
+    t0 = probe.get_clock().now().nanoseconds
+    graph.wait_for(lambda: probe.get_clock().now().nanoseconds > t0 + 2e9, 20.0, '2 s')
+    moved = poses[-1][:3] - start[:3]
+    print(f'{"tip" if tip_frame else "base"}-frame sender: the flange moved {np.round(moved, 4)}')
+    if tip_frame:
+        # Along the action, on the plane, the tool still down.
+        assert moved[0] < -0.03 and abs(moved[1]) < 0.3 * abs(moved[0])
+        assert abs(poses[-1][2] - scenario.height) < 0.003
+        assert abs(abs(np.dot(poses[-1][3:], TOOL_DOWN_QUAT)) - 1.0) < 1e-4
+    else:
+        # What the issue saw on the arm: the driver mirrors x and z, the arm goes the wrong way
+        # and even the hold drives it off the plane.
+        assert moved[0] > 0.0 and abs(poses[-1][2] - scenario.height) > 0.005

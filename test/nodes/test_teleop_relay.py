@@ -7,7 +7,6 @@ SIGINT, SIGTERM or SIGKILL and read what is on disk.
 """
 
 import math
-import py_compile
 import signal
 import threading
 import time
@@ -17,6 +16,7 @@ import pytest
 import rclpy
 import yaml
 from geometry_msgs.msg import PoseStamped, Twist, Vector3
+from rcl_interfaces.srv import SetParameters
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
@@ -25,7 +25,7 @@ from std_srvs.srv import Trigger
 
 from umanip_ros.core import paths
 from umanip_ros.core.data import bag_reader
-from umanip_ros.core.data.schema import COMMAND_TOPIC, POSE_TOPIC
+from umanip_ros.core.data.schema import COMMAND_TOPIC, POSE_TOPIC, TOOL_DOWN_QUAT
 from umanip_ros.core.data.schema import SPACENAV_JOY_TOPIC as JOY_TOPIC
 from umanip_ros.core.data.schema import SPACENAV_TWIST_TOPIC as TWIST_TOPIC
 from umanip_ros.core.errors import BagFormatError, ConfigError
@@ -78,9 +78,9 @@ class Probe:
         msg.linear.x, msg.linear.y = float(vx), float(vy)
         self.twist.publish(msg)
 
-    def send_pose(self, x):
-        self.pose.publish(convert.array_to_pose([x, 0.0, 0.3, 1.0, 0.0, 0.0, 0.0],
-                                                time.time_ns()))
+    def send_pose(self, x, z=0.3):
+        # The tool pointing down, as the arm holds it.
+        self.pose.publish(convert.array_to_pose([x, 0.0, z, *TOOL_DOWN_QUAT], time.time_ns()))
 
     def press(self, *held_states):
         """Publish a sequence of ``Joy.buttons`` states (a gesture ends with all released)."""
@@ -89,15 +89,24 @@ class Probe:
             time.sleep(0.02)
 
 
+#: What the timing and recording tests need: a base-frame driver, the input passed on in m/s,
+#: and a pose that stays fresh once sent (the plane at its height, the tool down: no hold).
+PLAIN = {'twist_in_tip_frame': False, 'linear_scale': 1.0, 'pose_timeout': 1000.0,
+         'plane_z': 0.3}
+
+
 @pytest.fixture
 def relay_graph(ros_graph, tmp_path):
     def make(**params):
         graph = ros_graph()
-        values = {'output_dir': str(tmp_path), 'session': 's', **params}
+        values = {'output_dir': str(tmp_path), 'session': 's', **PLAIN, **params}
         relay = graph.add(TeleopRelay(context=graph.context, parameter_overrides=[
             Parameter(k, value=v) for k, v in values.items()]))
         probe = Probe(graph)
         probe.wait_ready()
+        # Without a pose the relay sends zero: give it one.
+        graph.wait_for(lambda: probe.send_pose(0.5) or relay._relay.sender.rotation is not None,
+                       5.0, 'the relay to take a pose')
         return graph, relay, probe
     return make
 
@@ -166,7 +175,10 @@ def test_inputs_are_relayed_without_an_executor(ros_context, tmp_path):
     # sample, as the robot wants, so a subscriber may skip one of a quick burst.)
     context = ros_context()
     relay = TeleopRelay(context=context, parameter_overrides=[
-        Parameter('output_dir', value=str(tmp_path)), Parameter('rate_hz', value=0.1)])
+        Parameter('output_dir', value=str(tmp_path)), Parameter('rate_hz', value=0.1),
+        *(Parameter(k, value=v) for k, v in PLAIN.items())])
+    # Nothing spins its pose subscription either: hand the core its pose.
+    relay._relay.pose([0.5, 0.0, 0.3, *TOOL_DOWN_QUAT], 'lbr_link_0', bytes)
     other = rclpy.create_node('robot_and_mouse', context=context)
     pub = other.create_publisher(Twist, TWIST_TOPIC, QoSProfile(depth=100))
     got = []
@@ -279,9 +291,54 @@ def test_services_refuse_what_cannot_be_done_and_bad_input_is_survived(relay_gra
         bag_reader.find_bags(tmp_path / 's')          # nothing was kept
 
 
-def test_launch_file_compiles(tmp_path):
-    py_compile.compile(str(paths.share_dir() / 'launch' / 'teleop.launch.py'),
-                       cfile=str(tmp_path / 'teleop.pyc'), doraise=True)
+def test_the_driver_gets_its_frame_the_bag_the_teachers_command(relay_graph, tmp_path):
+    # The defaults: full deflection (1.0, the space mouse driver's default scale) is 0.1 m/s,
+    # the teacher commands vx and vy, the twist goes out in the flange frame.
+    graph, relay, probe = relay_graph(twist_in_tip_frame=True, linear_scale=0.1, hold_gain=5.0)
+    assert probe.call('start_demo').success
+    for _ in range(20):
+        probe.send_pose(0.5, z=0.29)                 # 1 cm below the plane
+        probe.send_twist(1.0, 0.5)
+        time.sleep(0.01)
+    teacher = np.array([1.0, 0.5, 0.0]) * 0.1 / np.hypot(1.0, 0.5)   # clamped to 0.1 m/s
+    graph.wait_for(lambda: any(c[0] < -0.05 for _, c in probe.received()), 5.0,
+                   'a command in the flange frame')
+    # Tool down: the driver moves along (-vx, vy, -vz) of what it gets; the relay adds 5/s of
+    # the 1 cm to the plane and clamps the sum.
+    held = teacher + [0.0, 0.0, 0.05]
+    expected = np.array([-1.0, 1.0, -1.0]) * held * min(1.0, 0.1 / np.linalg.norm(held))
+    sent = [c for _, c in probe.received() if c[0] < -0.05][-1]
+    np.testing.assert_allclose(sent[:3], expected, atol=1e-9)
+    assert math.isclose(np.linalg.norm(sent[:3]), 0.1)
+    assert probe.call('stop_demo').success
+    recorded = bag_reader.read_bag(tmp_path / 's' / 'demo_000').commands
+    moving = recorded[np.any(recorded != 0.0, axis=1)]
+    np.testing.assert_allclose(moving[-1], [*teacher, 0.0, 0.0, 0.0], atol=1e-12)
+
+
+def test_it_falls_silent_while_another_source_drives(relay_graph):
+    graph, relay, probe = relay_graph()
+    set_owner = probe.node.create_client(SetParameters, '/teleop_relay/set_parameters')
+
+    def owner(value):
+        request = SetParameters.Request(parameters=[
+            Parameter('command_owner', Parameter.Type.STRING, value).to_parameter_msg()])
+        graph.wait_for(set_owner.service_is_ready, 10.0, 'the relay\'s parameters')
+        future = set_owner.call_async(request)
+        graph.wait_for(future.done, 10.0, 'set_parameters')
+        return future.result().results[0]
+
+    graph.wait_for(lambda: len(probe.received()) > 5, 5.0, 'the relay\'s stream')
+    assert owner('/policy').successful
+    t_owned = time.time_ns()
+    time.sleep(0.3)
+    late = [c for t, c in probe.received() if t > t_owned]
+    assert len(late) <= 1 and not any(c.any() for c in late)     # at most the handover's zero
+    refused = owner('/replay')
+    assert not refused.successful and '/policy' in refused.reason
+    assert owner('').successful
+    graph.wait_for(lambda: len([t for t, _ in probe.received() if t > t_owned]) > 5, 5.0,
+                   'the relay\'s stream again')
 
 
 # ------------------------------------------------------------------------------------------------

@@ -1,11 +1,15 @@
-"""``ee_pose``: the end effector's pose on ``/lbr/state/pose``, from ``/lbr/joint_states``.
+"""``ee_pose``: the end effector's pose on ``/<robot_name>/state/pose``, from the joint states.
 
 The FRI driver publishes joint states and TF but no end-effector pose topic, and tf2 is not
-available here, so this node computes it: ``lbr_link_ee`` in ``lbr_link_0`` by
-:func:`umanip_ros.core.robot.iiwa7.forward_kinematics`, as a PoseStamped carrying the joint state's
-stamp.  It works the same behind the real driver and behind ``iiwa_sim``. A joint state that lacks
-one of ``joint_names``, holds NaN / inf, or whose arrays disagree in length is logged (throttled to
-one warning per ``warn_throttle_s``) and skipped.
+available here, so this node computes it: the tool centre point (``tool_offset`` in
+``<robot_name>_link_ee``; by default the flange itself) in ``<robot_name>_link_0`` by
+:func:`umanip_ros.core.robot.iiwa7.forward_kinematics`, as a PoseStamped carrying the joint
+state's stamp.  ``robot_name`` is the driver's launch argument (``lbr``), the prefix of its
+topics, frames and joints.  It works the same behind the real driver and behind ``iiwa_sim``.  A
+joint state that lacks one of ``joint_names``, holds NaN / inf, or whose arrays disagree in
+length is logged (throttled to one warning per ``warn_throttle_s``) and skipped.  The joint
+states are taken by a thread of their own (:mod:`umanip_ros.nodes.input_thread`): an executor
+round per message would cost more than the kinematics.
 """
 
 import sys
@@ -13,21 +17,28 @@ import sys
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 
 from umanip_ros.core import checks
-from umanip_ros.core.data.schema import JOINT_STATE_TOPIC, POSE_FRAME, POSE_TOPIC
+from umanip_ros.core.data.schema import robot_names, ROBOT_NAME
 from umanip_ros.core.errors import DataError, UmanipError
 from umanip_ros.core.robot import iiwa7
 from umanip_ros.nodes import convert
+from umanip_ros.nodes.input_thread import InputThread
 from umanip_ros.nodes.run import declare_parameters, run_node
 
 NODE_NAME = 'ee_pose'
 PARAMETERS = {
-    'joint_names': (list(iiwa7.JOINT_NAMES), 'joints A1..A7 in order, as the driver names them'),
+    'robot_name': (ROBOT_NAME, "the driver's robot_name: topic prefix and frame / joint prefix"),
+    'joint_names': (Parameter.Type.STRING_ARRAY, 'joints A1..A7 in order; unset: '
+                                                 '<robot_name>_A1 .. <robot_name>_A7'),
+    'tool_offset': ([0.0, 0.0, 0.0], 'tool centre point in <robot_name>_link_ee (m)'),
     'warn_throttle_s': (5.0, 's between warnings about bad joint states'),
 }
+# Reliable, as state streams are published (a best-effort subscriber takes them too).
+POSE_QOS = QoSProfile(depth=10)
 
 
 class EndEffectorPublisher(Node):
@@ -36,28 +47,36 @@ class EndEffectorPublisher(Node):
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
         p = declare_parameters(self, PARAMETERS)
-        self._joint_names = list(p['joint_names'])
+        names = robot_names(p['robot_name'])
+        self._joint_names = list(p['joint_names'] or names['joints'])
         if len(set(self._joint_names)) != iiwa7.N_JOINTS or \
                 len(self._joint_names) != iiwa7.N_JOINTS:
             checks.fail('joint_names', f'{iiwa7.N_JOINTS} distinct names', self._joint_names)
+        offset = np.asarray(p['tool_offset'], dtype=np.float64)
+        if offset.shape != (3,) or not np.isfinite(offset).all():
+            checks.fail('tool_offset', '3 finite numbers (x, y, z in m)', p['tool_offset'])
+        self._tool_offset = offset if offset.any() else None
         self._throttle_s = checks.positive(p['warn_throttle_s'], 'warn_throttle_s')
+        self._frame, self._topic = names['base_frame'], names['joint_states']
         self.skipped = 0
-        self._pub = self.create_publisher(PoseStamped, POSE_TOPIC, qos_profile_sensor_data)
-        self.create_subscription(JointState, JOINT_STATE_TOPIC, self._on_joint_state,
-                                 qos_profile_sensor_data)
+        self._pub = self.create_publisher(PoseStamped, names['pose'], POSE_QOS)
+        self._input = InputThread(self, JointState, self._topic, self._on_joint_state,
+                                  qos_profile_sensor_data, name='ee_pose-input').start()
+        self.get_logger().info(f'{self._topic} -> {names["pose"]}: {names["ee_frame"]} + '
+                               f'{offset.tolist()} m in {self._frame}')
 
     def _on_joint_state(self, msg):
         try:
             q = self._positions(msg)
-            position, quat = iiwa7.forward_kinematics(q)
+            position, quat = iiwa7.forward_kinematics(q, self._tool_offset)
         except (KeyError, UmanipError) as err:
             self.skipped += 1
             self.get_logger().warning(
-                f'{JOINT_STATE_TOPIC}: skipping a bad joint state ({self.skipped} so far): '
-                f'{err}', throttle_duration_sec=self._throttle_s)
+                f'{self._topic}: skipping a bad joint state ({self.skipped} so far): {err}',
+                throttle_duration_sec=self._throttle_s)
             return
         self._pub.publish(convert.array_to_pose(np.concatenate([position, quat]),
-                                                msg.header.stamp, POSE_FRAME))
+                                                msg.header.stamp, self._frame))
 
     def _positions(self, msg):
         if len(msg.position) != len(msg.name):
@@ -65,6 +84,10 @@ class EndEffectorPublisher(Node):
         q, _ = convert.joint_state_to_arrays(msg, self._joint_names)
         # forward_kinematics rejects NaN / inf with a DataError.
         return q
+
+    def destroy_node(self):
+        self._input.stop()
+        return super().destroy_node()
 
 
 def main(args=None):

@@ -1,11 +1,12 @@
 """``policy``: a saved policy drives the robot from the end-effector pose.
 
 At ``rate_hz`` the latest ``/lbr/state/pose`` becomes a ``/lbr/command/twist`` through the policy
-saved at ``model_path`` (:func:`umanip_ros.core.policy.load_policy`), clamped, and zero on a
-stale, missing or bad pose (:class:`umanip_ros.core.robot.control.PolicyController`).
-``~/enable`` (std_srvs/SetBool) and the ``enabled`` parameter switch it; while disabled it
-publishes nothing, so another node may command the robot, and disabling sends one zero first.
-Details: ``docs/nodes_io.md``.
+saved at ``model_path`` (:func:`umanip_ros.core.policy.load_policy`): its base-frame action with
+the plane and the tool held, clamped, in the driver's frame, and zero on a stale, missing or bad
+pose (:class:`umanip_ros.core.robot.control.PolicyController`).  It starts disabled; ``~/enable``
+(std_srvs/SetBool) first takes the arm from the relay (:mod:`umanip_ros.nodes.command_owner`),
+disabling sends one zero and gives it back; while disabled it publishes nothing.  Details:
+``docs/nodes_io.md``.
 """
 
 import os
@@ -13,7 +14,6 @@ import sys
 
 from geometry_msgs.msg import PoseStamped, Twist
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool
 
@@ -21,9 +21,11 @@ from umanip_ros.core import checks
 from umanip_ros.core.data.schema import COMMAND_TOPIC, POSE_TOPIC
 from umanip_ros.core.errors import ConfigError
 from umanip_ros.core.policy import load_policy
-from umanip_ros.core.robot.control import PolicyController, ZERO_TWIST
+from umanip_ros.core.robot.control import PolicyController, sender_options, ZERO_REASONS, \
+    ZERO_TWIST
 from umanip_ros.nodes import convert
-from umanip_ros.nodes.run import declare_parameters, defaults, run_node
+from umanip_ros.nodes.command_owner import CommandClaim
+from umanip_ros.nodes.run import declare_parameters, defaults, run_node, SENDER_PARAMETERS
 
 NODE_NAME = 'policy'
 WARN_THROTTLE_S = 5.0
@@ -36,12 +38,11 @@ PARAMETERS = {
     'max_linear': (0.1, 'largest linear speed (norm) of the command, m/s'),
     'max_angular': (0.1, 'largest angular speed (norm) of the command, rad/s'),
     'pose_timeout': (0.1, 'a pose older than this (s) gives a zero command'),
-    'enabled': (True, 'command the robot (start-up state; ~/enable changes it)'),
+    'enabled': (False, 'command the robot from start-up (taking it from relay_node first)'),
+    'relay_node': ('/teleop_relay', 'relay to take the arm from while enabled; empty: none'),
+    **SENDER_PARAMETERS,
 }
 DEFAULTS = defaults(PARAMETERS)
-# What a status means for the log: the ones that send zero are warnings.
-_ZERO_REASONS = {'no pose': 'no valid pose yet', 'stale': 'the pose is stale',
-                 'bad action': 'the policy gave a non-finite action'}
 
 
 class PolicyRunner(Node):
@@ -50,7 +51,7 @@ class PolicyRunner(Node):
 
     def __init__(self, policy=None, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        p = declare_parameters(self, PARAMETERS, writable=('enabled',))
+        p = declare_parameters(self, PARAMETERS)
         period = 1.0 / checks.positive(p['rate_hz'], 'rate_hz')
         source = 'the given policy'
         if policy is None:
@@ -61,22 +62,22 @@ class PolicyRunner(Node):
             source = os.path.abspath(os.path.expanduser(p['model_path']))
             policy = load_policy(source)
         self._controller = PolicyController(policy, p['max_linear'], p['max_angular'],
-                                            p['pose_timeout'])
-        self._enabled = bool(p['enabled'])
-        self._status = None
+                                            p['pose_timeout'], **sender_options(p))
+        self._enabled, self._status, self._switching = False, None, False
         #: Counters for tests (read them, do not write them).
         self.stats = {'published': 0, 'bad_poses': 0}
-        self.add_post_set_parameters_callback(self._apply_parameters)
+        self._claim = CommandClaim(self, p['relay_node'])
         self._pub = self.create_publisher(Twist, COMMAND_TOPIC, COMMAND_QOS)
         self.create_subscription(PoseStamped, POSE_TOPIC, self._on_pose, POSE_QOS)
         self.create_timer(period, self._on_timer)
         self.create_service(SetBool, '~/enable', self._on_enable)
+        self._start = self.create_timer(0.0, self._enable_at_start) if p['enabled'] else None
         c = self._controller
         self.get_logger().info(
             f'{source}: {type(policy).__name__} from ({", ".join(c.state_names)}) of '
             f'{POSE_TOPIC} to ({", ".join(c.action_names)}) of {COMMAND_TOPIC} at '
             f'{p["rate_hz"]:g} Hz, at most {c.max_linear:g} m/s and {c.max_angular:g} rad/s; '
-            + ('enabled' if self._enabled else 'disabled (call ~/enable)'))
+            + ('enabling' if p['enabled'] else 'disabled (call ~/enable)'))
 
     @property
     def enabled(self):
@@ -102,32 +103,39 @@ class PolicyRunner(Node):
             if acting:
                 self.get_logger().info('pose received: commanding the robot')
             else:
-                self.get_logger().warning(f'{_ZERO_REASONS[status]}: sending zero')
+                self.get_logger().warning(f'{ZERO_REASONS[status]}: sending zero')
         self._status = status
 
     def _publish(self, command):
         self._pub.publish(convert.array_to_twist(command))
         self.stats['published'] += 1
 
-    def _on_enable(self, request, response):
-        # Through the parameter, so that ~/enable and `ros2 param set` are one switch; rclpy
-        # refuses a value that is not a bool.
-        result = self.set_parameters([Parameter('enabled', value=bool(request.data))])[0]
-        response.success = result.successful
-        response.message = ('enabled' if self._enabled else 'disabled') if result.successful \
-            else result.reason
+    async def _switch(self, on, wait_for_relay=False):
+        """Enable (after taking the arm from the relay) or disable (then give it back)."""
+        if on == self._enabled or self._switching:
+            return not self._switching, 'busy switching' if self._switching else \
+                ('enabled' if on else 'disabled')
+        self._switching = True
+        if not on:
+            # Stop the robot now rather than after its command timeout, then hand it back.
+            self._enabled, self._status = False, None
+            self._publish(ZERO_TWIST)
+        ok, message = await self._claim.switch(on, wait_for_relay)
+        if ok and on:
+            self._enabled, self._status = True, None
+        self._switching = False
+        self.get_logger().info(f'{"enabled" if self._enabled else "disabled"}: {message}')
+        return ok, ('enabled' if self._enabled else 'disabled') + f' ({message})'
+
+    async def _on_enable(self, request, response):
+        response.success, response.message = await self._switch(bool(request.data))
         return response
 
-    def _apply_parameters(self, params):
-        for param in params:
-            if param.name == 'enabled' and bool(param.value) != self._enabled:
-                self._enabled = bool(param.value)
-                self._status = None
-                if not self._enabled:
-                    # Stop the robot now rather than after its command timeout.
-                    self._publish(ZERO_TWIST)
-                self.get_logger().info('enabled' if self._enabled else
-                                       'disabled: sent zero, publishing nothing')
+    async def _enable_at_start(self):
+        self._start.cancel()
+        ok, message = await self._switch(True, wait_for_relay=True)
+        if not ok:
+            self.get_logger().error(f'not enabled: {message}')
 
 
 def main(args=None):

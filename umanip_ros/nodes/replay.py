@@ -21,9 +21,11 @@ from rclpy.task import Future
 
 from umanip_ros.core import checks
 from umanip_ros.core.data.replay import BagPlayback, Playback
+from umanip_ros.core.data.schema import COMMAND_TOPIC
 from umanip_ros.core.errors import ConfigError, UmanipError
 from umanip_ros.core.pacing import paced, Pacer
 from umanip_ros.nodes import convert
+from umanip_ros.nodes.command_owner import CommandClaim
 from umanip_ros.nodes.run import declare_parameters, defaults, run_node
 
 NODE_NAME = 'replay'
@@ -35,6 +37,8 @@ PARAMETERS = {
     'rate': (1.0, 'speed factor: 2.0 plays twice as fast'),
     'loop': (False, 'start again after the last message, until stopped'),
     'start_delay': (1.0, 's between start-up and the first message (for discovery)'),
+    'relay_node': ('/teleop_relay', f'relay to take the arm from while {COMMAND_TOPIC} plays; '
+                                    'empty: none'),
     # No default: an empty list cannot carry its type in a parameter file.
     'topics': (Parameter.Type.STRING_ARRAY, 'topics to play; unset: every topic of the bag'),
 }
@@ -75,6 +79,9 @@ class BagReplayer(Node):
         if not self._outputs:
             raise ConfigError(f'{source.path}: none of its topics {sorted(source.topics)} can be '
                               'replayed')
+        # Playing commands drives the arm: only once the relay has handed it over.
+        self._claim = CommandClaim(self, p['relay_node']) if COMMAND_TOPIC in self._outputs \
+            else None
         self.done = Future()
         self.published = 0
         self._stop = threading.Event()
@@ -91,7 +98,14 @@ class BagReplayer(Node):
     def _play(self):
         pacer = Pacer(time.monotonic() + self._start_delay)
         events = ((due, m) for due, m in self._playback.events() if m.topic in self._outputs)
+        claimed = False
         try:
+            if self._claim is not None and not self._stop.wait(self._start_delay):
+                claimed, message = self._claim.switch_blocking(True)
+                if not claimed:
+                    self.get_logger().error(f'not playing {COMMAND_TOPIC}: {message}')
+                    return
+                self.get_logger().info(message)
             for message, shifted in paced(events, pacer, self._stop.wait):
                 if shifted:
                     self.get_logger().warning(
@@ -106,6 +120,8 @@ class BagReplayer(Node):
         except UmanipError as err:
             self.get_logger().error(f'playback stopped: {err}')
         finally:
+            if claimed:
+                self.get_logger().info(self._claim.switch_blocking(False)[1])
             self.done.set_result(self.published)
 
     def destroy_node(self):

@@ -7,15 +7,23 @@ Ctrl-C or an external shutdown, then destroy the node and shut down cleanly.
 descriptions, all together at the top of its ``__init__`` (:func:`defaults` lists them for the
 ``config/<node>.yaml`` tests); :func:`refuse_bad_updates` checks the writable ones when they are
 set; :func:`core_logger` hands the node's logger to the core's ``log(level, line)`` callbacks.
+:data:`SENDER_PARAMETERS` are those of every node that commands the driver.
 """
 
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 import rclpy
 from rclpy.exceptions import ParameterException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.parameter import Parameter
 
 from umanip_ros.core.errors import ConfigError, UmanipError
+from umanip_ros.core.robot import control
+
+#: The parameters of a node that sends commands to the driver: the core's, and ``plane_z``.
+SENDER_PARAMETERS = {**control.SENDER_PARAMETERS, 'plane_z': (
+    Parameter.Type.DOUBLE, 'height (m) of the plane held while vz is not commanded; unset: the '
+                           "first pose's")}
 
 
 def run_node(node_class, node_name, args=None, spin=None):
@@ -35,6 +43,10 @@ def run_node(node_class, node_name, args=None, spin=None):
         (spin or rclpy.spin)(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except _rclpy.RCLError:
+        # A signal shut the context down while a callback was publishing: the run is over.
+        if node.context.ok():
+            raise
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

@@ -19,6 +19,7 @@ from umanip_ros.core import checks
 from umanip_ros.core.data.schema import POSE_TOPIC, SPACENAV_JOY_TOPIC, SPACENAV_TWIST_TOPIC
 from umanip_ros.core.errors import UmanipError
 from umanip_ros.core.task.scenario import load_scenario
+from umanip_ros.core.teleop import spacenav
 from umanip_ros.core.teleop.teleoperator import scripted_cycle
 from umanip_ros.nodes import convert
 from umanip_ros.nodes.run import core_logger, declare_parameters, run_node
@@ -32,9 +33,10 @@ PARAMETERS = {
     'first_index': (0, 'index of the first'),
     'sim_node': ('/iiwa_sim', 'simulator whose start_xy + reset put the arm at the start'),
     'poll_rate_hz': (100.0, 'driver poll rate (Hz)'),
-    'linear_scale': (0.15, 'twist linear per normalised axis (driver linear_scale), m/s'),
-    'full_scale': (512.0, 'counts per unit axis'),
-    'max_counts': (350, 'puck saturation (counts)'),
+    'linear_scale': (spacenav.LINEAR_SCALE, 'twist linear per normalised axis (driver)'),
+    'command_scale': (spacenav.COMMAND_SCALE, "m/s at the robot per unit of twist (relay's)"),
+    'full_scale': (spacenav.FULL_SCALE, 'counts per unit axis'),
+    'max_counts': (spacenav.MAX_COUNTS, 'puck saturation (counts)'),
     'event_rate_hz': (50.0, 'mean device event rate while moving (Hz)'),
     'event_jitter': (0.4, 'relative jitter of the event intervals, [0, 1)'),
     'noise_counts': (3.0, 'axis noise std (counts)'),
@@ -47,8 +49,8 @@ PARAMETERS = {
     'settle_timeout': (5.0, 's to wait for the simulator and the reset before starting anyway'),
 }
 # Which of them go to the space mouse, the hand (Operator) and the DemonstrationCycle.
-MOUSE = ('linear_scale', 'full_scale', 'max_counts', 'event_rate_hz', 'event_jitter',
-         'noise_counts', 'static_period')
+MOUSE = ('linear_scale', 'command_scale', 'full_scale', 'max_counts', 'event_rate_hz',
+         'event_jitter', 'noise_counts', 'static_period')
 HAND = ('button_hold_s', 'reaction_s', 'timeout_s')
 CYCLE = ('pause_s', 'settle_tolerance', 'settle_timeout')
 
@@ -74,8 +76,7 @@ class ScriptedTeacherNode(Node):
         self.create_service(Trigger, '~/start_demo', self._on_start_demo)
         self._set_params = self._reset = None
         if p['sim_node']:
-            self._set_params = self.create_client(SetParameters,
-                                                  f'{p["sim_node"]}/set_parameters')
+            self._set_params = self.create_client(SetParameters, f'{p["sim_node"]}/set_parameters')
             self._reset = self.create_client(Trigger, f'{p["sim_node"]}/reset')
         self.create_timer(period, self._poll)
         self._publish_status()

@@ -2,7 +2,7 @@
 
 The logic is :class:`umanip_ros.core.teleop.relay.Relay`'s; the input has a thread of its own
 (:mod:`umanip_ros.nodes.input_thread`), the buttons and ``~/start_demo``, ``~/stop_demo``,
-``~/discard_demo`` start, stop and discard demonstrations.  See ``docs/nodes_io.md``.
+``~/discard_demo`` record, ``command_owner`` hands the arm to another source and back.
 """
 
 import gc
@@ -19,14 +19,14 @@ from std_srvs.srv import Trigger
 
 from umanip_ros.core import checks
 from umanip_ros.core.data.schema import (
-    COMMAND_TOPIC, POSE_TOPIC, SPACENAV_JOY_TOPIC, SPACENAV_TWIST_TOPIC)
-from umanip_ros.core.teleop.recording import RecordingSession
-from umanip_ros.core.teleop.relay import PARAMETERS, Relay
-from umanip_ros.core.teleop.shaping import CommandHold, CommandShaper
+    BASE_FRAME, COMMAND_TOPIC, EE_FRAME, POSE_TOPIC, SPACENAV_JOY_TOPIC, SPACENAV_TWIST_TOPIC)
+from umanip_ros.core.robot.control import ZERO_REASONS
+from umanip_ros.core.teleop.relay import PARAMETERS as RELAY_PARAMETERS, relay_from_parameters
 from umanip_ros.nodes import convert, qos
 from umanip_ros.nodes.executor import until_done
 from umanip_ros.nodes.input_thread import InputThread
-from umanip_ros.nodes.run import core_logger, declare_parameters, run_node
+from umanip_ros.nodes.run import (
+    core_logger, declare_parameters, refuse_bad_updates, run_node, SENDER_PARAMETERS)
 
 NODE_NAME = 'teleop_relay'
 WARN_THROTTLE_S = 5.0
@@ -41,6 +41,7 @@ POSE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
 #: GIL switch interval of the relay process (Python's default is 5 ms): when the writer thread
 #: holds the GIL, a new input waits at most this long for the relay's thread.
 SWITCH_INTERVAL_S = 0.0005
+PARAMETERS = {**RELAY_PARAMETERS, **SENDER_PARAMETERS}
 
 
 class TeleopRelay(Node):
@@ -48,20 +49,18 @@ class TeleopRelay(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        p = declare_parameters(self, PARAMETERS)
+        p = declare_parameters(self, PARAMETERS, writable=('command_owner',))
         period = 1.0 / checks.positive(p['rate_hz'], 'rate_hz')
-        shaper = CommandShaper(p['linear_scale'], p['angular_scale'], p['dead_band'],
-                               p['max_linear'], p['max_angular'], p['axes'])
         self._log = core_logger(self)
-        recorded = (COMMAND_TOPIC, POSE_TOPIC)
-        session = RecordingSession(p['output_dir'], p['session'], p['storage'], log=self._log,
-                                   offered_qos=lambda: qos.offered_qos(self, recorded))
         relay_group = MutuallyExclusiveCallbackGroup()
         self._pub = self.create_publisher(Twist, COMMAND_TOPIC, COMMAND_QOS,
                                           callback_group=relay_group)
-        self._relay = Relay(shaper, CommandHold(p['input_timeout']), session,
-                            lambda v: self._pub.publish(convert.array_to_twist(v)),
-                            lambda: self.get_clock().now().nanoseconds)
+        self._relay = relay_from_parameters(
+            p, lambda v: self._pub.publish(convert.array_to_twist(v)),
+            lambda: self.get_clock().now().nanoseconds, self._log,
+            offered_qos=lambda: qos.offered_qos(self, (COMMAND_TOPIC, POSE_TOPIC)))
+        self._relay.hand_over(p['command_owner'])
+        refuse_bad_updates(self, {'command_owner': self._relay.hand_over})
         self._input = InputThread(self, Twist, SPACENAV_TWIST_TOPIC, self._on_twist, INPUT_QOS,
                                   name='relay-input')
         self.create_subscription(PoseStamped, POSE_TOPIC, self._on_pose, POSE_QOS,
@@ -69,41 +68,42 @@ class TeleopRelay(Node):
         self.create_subscription(Joy, SPACENAV_JOY_TOPIC, self._on_joy, 10,
                                  callback_group=relay_group)
         self.create_timer(period, self._on_timer, callback_group=relay_group)
-        services = MutuallyExclusiveCallbackGroup()
+        services, session = MutuallyExclusiveCallbackGroup(), self.session
         for name, request in (('start_demo', session.start), ('stop_demo', session.stop),
                               ('discard_demo', session.discard)):
             self.create_service(Trigger, f'~/{name}', self._service(name, request),
                                 callback_group=services)
         self._input.start()
-        self.get_logger().info(f'relaying {SPACENAV_TWIST_TOPIC} to {COMMAND_TOPIC} at '
-                               f'{p["rate_hz"]:g} Hz; recording session {session.path}')
+        frame = EE_FRAME if p['twist_in_tip_frame'] else BASE_FRAME
+        self.get_logger().info(f'relaying {SPACENAV_TWIST_TOPIC} ({", ".join(p["axes"])}) to '
+                               f'{COMMAND_TOPIC} in {frame} at {p["rate_hz"]:g} Hz; recording '
+                               f'session {session.path}')
 
     @property
     def session(self):
         return self._relay.session
 
     @property
-    def stats(self):
-        """Counters for tests and the benchmark (:attr:`Relay.stats`)."""
+    def stats(self):   # counters for tests and the benchmark (Relay.stats)
         return self._relay.stats
 
-    def _on_twist(self, msg):
-        problem = self._relay.input(convert.twist_to_array(msg))
+    def _warn(self, topic, problem):
         if problem is not None:
-            self.get_logger().warning(f'{SPACENAV_TWIST_TOPIC}: {problem}',
-                                      throttle_duration_sec=WARN_THROTTLE_S)
+            self.get_logger().warning(f'{topic}: {problem}', throttle_duration_sec=WARN_THROTTLE_S)
+
+    def _on_twist(self, msg):
+        self._warn(SPACENAV_TWIST_TOPIC, self._relay.input(convert.twist_to_array(msg)))
 
     def _on_timer(self):
         if self._relay.tick():
             self.get_logger().info(f'no {SPACENAV_TWIST_TOPIC} for '
                                    f'{self._relay.hold.watchdog.timeout_s:g} s: sending zero')
+        if self._relay.status in ZERO_REASONS:
+            self._warn(POSE_TOPIC, f'{ZERO_REASONS[self._relay.status]}: sending zero')
 
     def _on_pose(self, msg):
-        problem = self._relay.pose(convert.pose_to_array(msg), msg.header.frame_id,
-                                   lambda: serialize_message(msg))
-        if problem is not None:
-            self.get_logger().warning(f'{POSE_TOPIC}: {problem}',
-                                      throttle_duration_sec=WARN_THROTTLE_S)
+        self._warn(POSE_TOPIC, self._relay.pose(convert.pose_to_array(msg), msg.header.frame_id,
+                                                lambda: serialize_message(msg)))
 
     def _on_joy(self, msg):
         done = self._relay.buttons(msg.buttons)

@@ -8,6 +8,7 @@ from scipy.spatial.transform import Rotation
 
 from umanip_ros.core.errors import ConfigError, DataError
 from umanip_ros.core.robot import iiwa7
+from umanip_ros.core.robot.control import TaskCommand
 from umanip_ros.core.robot.world import (STYLUS_LENGTH, STYLUS_RADIUS, TABLE_GAP, BoxObstacle,
                                          CylinderObstacle, IiwaWorld, obstacles_from_scenario)
 from umanip_ros.core.task.scenario import load_scenario
@@ -36,15 +37,39 @@ def tilt_deg(sim):
     return np.degrees(np.linalg.norm(iiwa7.orientation_error(rotation, iiwa7.TOOL_DOWN)))
 
 
-def drive(sim, twist, duration):
-    """Stream ``twist`` at the control rate for ``duration`` s; the flange positions after each
-    cycle, (n, 3)."""
+def stream(sim, twist, duration):
+    """Send ``twist`` to the driver as it is, at the control rate, for ``duration`` s; the flange
+    positions after each cycle, (n, 3)."""
     positions = []
     for _ in range(int(round(duration / sim.control_period))):
         sim.set_twist(twist)
         sim.step()
         positions.append(sim.ee_pose()[0])
     return np.array(positions)
+
+
+def drive(sim, task_twist, duration, axes=('vx', 'vy')):
+    """Drive the arm as the relay and the policy node do: a :class:`TaskCommand` makes every
+    command of the base-frame ``task_twist`` and the measured pose (plane and tool held, in the
+    driver's frame); the flange positions after each cycle, (n, 3)."""
+    sender = TaskCommand(axes=axes, plane_z=sim.plane_height if "vz" not in axes else None,
+                         twist_in_tip_frame=sim.controller.twist_in_tip_frame)
+    positions = []
+    for _ in range(int(round(duration / sim.control_period))):
+        t_ns = int(round(sim.time * 1e9))
+        sender.pose(t_ns, np.concatenate(sim.ee_pose()))
+        sim.set_twist(sender.command(t_ns, task_twist)[0])
+        sim.step()
+        positions.append(sim.ee_pose()[0])
+    return np.array(positions)
+
+
+def driver_motion(sim, twist):
+    """The flange velocity (6,) the driver's arithmetic makes of ``twist`` at the arm's q: the
+    damped pseudo-inverse times the Jacobian, from the numpy model."""
+    q = sim.joint_positions()
+    _, _, jac = iiwa7.kinematics(q)
+    return jac @ sim.controller.joint_velocity(q, twist)
 
 
 def test_stylus_constants_match_the_urdf():
@@ -69,45 +94,71 @@ def test_starts_at_rest_tool_down_at_the_start_point(make_sim):
                                atol=1e-6)
 
 
-def test_tracks_the_commanded_xy_velocity_and_holds_the_plane(make_sim):
+def test_with_a_sender_the_arm_moves_as_the_driver_computes_and_keeps_the_plane(make_sim):
     sim = make_sim(start_xy=(0.50, -0.05))
     command = np.array([0.06, 0.04, 0.0, 0.0, 0.0, 0.0])
     positions = drive(sim, command, 1.5)
-    dt = sim.control_period
-    velocity = np.diff(positions[:, :2], axis=0) / dt
-    settled = velocity[int(0.3 / dt):]
-    error = np.linalg.norm(settled - command[:2], axis=1) / np.linalg.norm(command[:2])
-    assert error.max() < 0.10
+    velocity = np.diff(positions, axis=0) / sim.control_period
+    # Once the hold has settled, the flange moves as the driver's damped pseudo-inverse says:
+    # slower than commanded and a little off its direction, like the real arm.
+    lin, _ = sim.ee_velocity()
+    expected = driver_motion(sim, sim.commanded_twist())[:3]
+    np.testing.assert_allclose(lin, expected, atol=0.004)
+    speed = np.linalg.norm(velocity[30:, :2], axis=1)
+    assert np.all((speed > 0.3 * 0.072) & (speed < 0.072))
+    heading = velocity[30:, :2] @ command[:2] / speed / np.linalg.norm(command[:2])
+    assert heading.min() > np.cos(np.radians(30.0))
+    # The sender holds the plane and the tool pointing down.
     assert np.abs(positions[:, 2] - PLANE).max() < 3e-3
-    assert tilt_deg(sim) < 2.0
-    lin, ang = sim.ee_velocity()
-    np.testing.assert_allclose(lin, [0.06, 0.04, 0.0], atol=0.006)
-    assert np.linalg.norm(ang) < 0.05
+    assert tilt_deg(sim) < 1.0
 
 
-def test_the_plane_overrides_commanded_vz_and_rotation(make_sim):
-    sim = make_sim()
-    positions = drive(sim, [0.0, 0.05, 0.08, 0.0, 0.0, 0.1], 1.0)
+def test_the_driver_reads_the_twist_in_the_flange_frame_by_default(make_sim):
+    # Tool down (180 degrees about y): a base-frame command sent as it is goes along -x.
+    tip = make_sim(start_xy=(0.55, 0.0))
+    base = make_sim(start_xy=(0.55, 0.0), twist_in_tip_frame=False)
+    command = [0.05, 0.03, 0.0, 0.0, 0.0, 0.0]
+    moved_tip = stream(tip, command, 0.5)[-1]
+    moved_base = stream(base, command, 0.5)[-1]
+    start = np.array([0.55, 0.0])
+    assert moved_tip[0] - start[0] < -0.005 and moved_tip[1] - start[1] > 0.005
+    assert moved_base[0] - start[0] > 0.005 and moved_base[1] - start[1] > 0.005
+    np.testing.assert_allclose(tip.ee_velocity()[0], driver_motion(tip, command)[:3],
+                               atol=0.004)
+
+
+def test_nothing_holds_the_height_or_the_orientation_but_a_kinder_option(make_sim):
+    # The driver integrates the pseudo-inverse only: a planar command sent as it is lets the
+    # flange leave the plane (the damping couples x and z) and tilt.
+    faithful = make_sim(start_xy=(0.62, 0.0), twist_in_tip_frame=False)
+    positions = stream(faithful, [0.06, 0.0, 0.0, 0.0, 0.0, 0.0], 2.0)
+    assert np.abs(positions[:, 2] - PLANE).max() > 0.005
+    assert tilt_deg(faithful) > 0.2
+    kind = make_sim(start_xy=(0.62, 0.0), twist_in_tip_frame=False, hold_plane=True,
+                    damping=0.02)
+    positions = stream(kind, [0.0, 0.05, 0.08, 0.0, 0.0, 0.1], 1.0)
     assert np.abs(positions[:, 2] - PLANE).max() < 3e-3
-    assert tilt_deg(sim) < 2.0
+    assert tilt_deg(kind) < 1.0
     assert positions[-1, 1] - positions[0, 1] == pytest.approx(0.05 * 0.99, rel=0.1)
 
 
-def test_without_the_plane_the_full_twist_is_tracked(make_sim):
-    sim = make_sim(hold_plane=False)
-    z0 = sim.ee_pose()[0][2]
-    positions = drive(sim, [0.0, 0.0, 0.05, 0.0, 0.0, 0.0], 1.0)
-    assert positions[-1, 2] - z0 == pytest.approx(0.05, rel=0.1)
-    start = Rotation.from_quat(sim.ee_pose()[1])
-    drive(sim, [0.0, 0.0, 0.0, 0.0, 0.0, 0.1], 1.0)
-    turned = Rotation.from_quat(sim.ee_pose()[1]) * start.inv()
-    np.testing.assert_allclose(turned.as_rotvec(), [0.0, 0.0, 0.1], atol=0.015)
+def test_the_twist_is_not_clamped_unless_asked(make_sim):
+    fast = [0.3, 0.0, 0.0, 0.0, 0.0, 0.4]
+    faithful = make_sim(twist_in_tip_frame=False)
+    faithful.set_twist(fast)
+    np.testing.assert_array_equal(faithful.commanded_twist(), fast)
+    positions = stream(faithful, [0.3, 0.0, 0.0, 0.0, 0.0, 0.0], 0.3)
+    assert np.linalg.norm(positions[-1] - positions[-2]) / faithful.control_period > 0.1
+    clamped = make_sim(twist_in_tip_frame=False, clamp=True, max_linear=0.05)
+    clamped.set_twist([0.3, 0.3, 0.0, 0.0, 0.0, 0.4])
+    np.testing.assert_allclose(clamped.commanded_twist()[:2], [0.05 / np.sqrt(2)] * 2)
+    assert np.linalg.norm(clamped.commanded_twist()[3:]) == pytest.approx(0.1)
 
 
-def test_stops_after_the_command_timeout(make_sim):
-    sim = make_sim()
-    drive(sim, [0.08, 0.0, 0.0, 0.0, 0.0, 0.0], 0.5)
-    last = sim.time
+def test_the_current_driver_zeroes_the_velocity_after_the_command_timeout(make_sim):
+    sim = make_sim(twist_in_tip_frame=False)
+    stream(sim, [0.08, 0.0, 0.0, 0.0, 0.0, 0.0], 0.5)
+    last, moving = sim.time, np.linalg.norm(sim.ee_velocity()[0])
     speeds = []
     while sim.time < last + 0.4:
         sim.step()
@@ -115,11 +166,34 @@ def test_stops_after_the_command_timeout(make_sim):
     speeds = np.array(speeds)
     # The last command holds for command_timeout (0.2 s) ...
     holding = speeds[speeds[:, 0] < 0.19, 1]
-    np.testing.assert_allclose(holding, 0.08, rtol=0.05)
+    np.testing.assert_allclose(holding, moving, rtol=0.05)
     # ... and the arm is still within 0.3 s of it.
     assert speeds[speeds[:, 0] >= 0.3, 1].max() < 1e-3
     assert np.abs(sim.joint_velocities()).max() < 0.01
     assert np.array_equal(sim.commanded_twist(), np.zeros(6))
+    # A new command moves it again.
+    assert sim.controller_active
+    positions = stream(sim, [0.08, 0.0, 0.0, 0.0, 0.0, 0.0], 0.2)
+    assert positions[-1, 0] - positions[0, 0] > 0.005
+
+
+def test_an_older_driver_stops_its_controller_after_the_timeout(make_sim):
+    sim = make_sim(twist_in_tip_frame=False, timeout_action='stop')
+    sim.step(50)
+    assert sim.controller_active            # no command yet: nothing to time out
+    stream(sim, [0.05, 0.0, 0.0, 0.0, 0.0, 0.0], 0.3)
+    sim.step(25)
+    assert not sim.controller_active
+    before = sim.ee_pose()[0]
+    stream(sim, [0.05, 0.0, 0.0, 0.0, 0.0, 0.0], 0.5)   # ignored: the controller is stopped
+    assert np.linalg.norm(sim.ee_pose()[0] - before) < 1e-4
+    sim.restart_controller()
+    positions = stream(sim, [0.05, 0.0, 0.0, 0.0, 0.0, 0.0], 0.3)
+    assert positions[-1, 0] - before[0] > 0.003
+    sim.step(25)
+    assert not sim.controller_active
+    sim.reset((0.55, 0.0))                  # a reset restarts it too
+    assert sim.controller_active
 
 
 def test_a_stale_stamp_is_ignored(make_sim):
@@ -132,29 +206,14 @@ def test_a_stale_stamp_is_ignored(make_sim):
     assert np.linalg.norm(sim.ee_pose()[0] - before) < 1e-4
 
 
-def test_commands_are_clamped_to_the_speed_limits(make_sim):
-    sim = make_sim(max_linear=0.05)
-    sim.set_twist([0.3, 0.3, 0.0, 0.0, 0.0, 0.4])
-    clamped = sim.commanded_twist()
-    np.testing.assert_allclose(clamped[:2], [0.05 / np.sqrt(2)] * 2)
-    assert np.linalg.norm(clamped[3:]) == pytest.approx(0.1)
-    positions = drive(sim, [0.3, 0.3, 0.0, 0.0, 0.0, 0.0], 1.0)
-    velocity = np.diff(positions[30:, :2], axis=0) / sim.control_period
-    speed = np.linalg.norm(velocity, axis=1)
-    assert speed.max() < 0.05 * 1.05 and speed.min() > 0.05 * 0.95
-    # The direction is kept: 45 degrees.
-    np.testing.assert_allclose(velocity[:, 0], velocity[:, 1], atol=0.003)
-
-
 def test_joint_limits_are_never_exceeded(make_sim):
     # Towards the base the elbow (A4) runs into its limit; outwards the arm stretches.
     sim = make_sim(start_xy=(0.50, 0.0))
     limit = iiwa7.POSITION_LIMITS - iiwa7.JOINT_MARGIN + 1e-3
     worst_q, worst_dq = 0.0, 0.0
     for twist in ([-0.1, 0.0], [0.1, 0.05]):
-        for _ in range(600):
-            sim.set_twist([*twist, 0.0, 0.0, 0.0, 0.0])
-            sim.step()
+        for _ in range(60):
+            drive(sim, [*twist, 0.0, 0.0, 0.0, 0.0], 0.1)
             worst_q = max(worst_q, np.max(np.abs(sim.joint_positions()) / limit))
             worst_dq = max(worst_dq,
                            np.max(np.abs(sim.joint_velocities()) / iiwa7.VELOCITY_LIMITS))
@@ -171,12 +230,14 @@ def test_driving_into_an_obstacle_reports_contact_and_stops(make_sim):
     disc = CylinderObstacle(center=(0.55, 0.15), radius=0.03)
     sim = make_sim(obstacles=[box, disc], start_xy=(0.55, 0.0))
     assert not sim.in_contact()
-    first = None
+    first, after = None, 0
     for i in range(300):
-        sim.set_twist([-0.1, 0.0, 0.0, 0.0, 0.0, 0.0])
-        sim.step()
+        drive(sim, [-0.1, 0.0, 0.0, 0.0, 0.0, 0.0], 0.01)
         if sim.in_contact() and first is None:
             first = sim.ee_pose()[0]
+        after += first is not None
+        if after == 20:     # pushing on for 0.2 s
+            break
     assert first is not None
     # The stylus touches the box's face: the flange axis is one stylus radius from it.
     assert first[0] - (0.42 + 0.03) == pytest.approx(STYLUS_RADIUS, abs=3e-3)
@@ -192,10 +253,9 @@ def test_driving_into_an_obstacle_reports_contact_and_stops(make_sim):
 
 
 def test_the_table_lies_below_the_plane(make_sim):
-    sim = make_sim(hold_plane=False)
+    sim = make_sim()
     for _ in range(200):
-        sim.set_twist([0.0, 0.0, -0.1, 0.0, 0.0, 0.0])
-        sim.step()
+        drive(sim, [0.0, 0.0, -0.1, 0.0, 0.0, 0.0], 0.01, axes=('vz',))
         if sim.in_contact():
             break
     assert {c.body for c in sim.contacts()} == {'table'}
@@ -207,7 +267,7 @@ def test_reset_puts_the_flange_at_rest_on_the_plane_point(make_sim):
     sim = make_sim()
     drive(sim, [0.07, 0.07, 0.0, 0.0, 0.0, 0.0], 1.0)
     t = sim.time
-    sim.set_twist([0.1, 0.0, 0.0, 0.0, 0.0, 0.0])
+    sim.set_twist([-0.1, 0.0, 0.0, 0.0, 0.0, 0.0])
     sim.reset((0.45, -0.15))
     np.testing.assert_allclose(sim.ee_pose()[0], [0.45, -0.15, PLANE], atol=2e-3)
     np.testing.assert_allclose(sim.joint_velocities(), 0.0, atol=1e-9)
@@ -253,9 +313,8 @@ def test_from_scenario_builds_its_obstacles_in_metres(make_sim):
         start = sim.ee_pose()[0][:2]
         direction = scenario.to_plane(ob.center) - start
         direction /= np.linalg.norm(direction)
-        for _ in range(600):
-            sim.set_twist([*(0.1 * direction), 0.0, 0.0, 0.0, 0.0])
-            sim.step()
+        for _ in range(1200):
+            drive(sim, [*(0.1 * direction), 0.0, 0.0, 0.0, 0.0], 0.01)
             if sim.in_contact():
                 break
         assert sim.in_contact({'obstacle_0'})
@@ -276,6 +335,8 @@ def test_bad_arguments_raise(make_sim):
         IiwaWorld(time_step=0.003, control_period=0.01)
     with pytest.raises(ConfigError, match='max_linear'):
         IiwaWorld(max_linear=0.0)
+    with pytest.raises(ConfigError, match='timeout_action'):
+        IiwaWorld(timeout_action='explode')
     sim = make_sim()
     with pytest.raises(DataError, match='twist'):
         sim.set_twist([0.1, 0.0])

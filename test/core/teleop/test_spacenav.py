@@ -59,17 +59,22 @@ def test_events_come_at_the_jittered_rate_with_quantised_noisy_counts():
     assert not np.any(axes[:, 2:])     # only the planar axes are pushed
     twists = np.array([e.twist for e in events])
     assert np.allclose(twists[:, :3], axes[:, :3] * mouse.linear_scale)
-    # Unbiased: the mean is the intended velocity; the spread is the noise.
-    assert np.allclose(twists[:, :2].mean(axis=0), velocity, atol=2e-4)
+    # Unbiased: at the relay's scale (command_scale) the mean is the intended velocity at the
+    # robot; the spread is the noise.
+    assert np.allclose(twists[:, :2].mean(axis=0) * mouse.command_scale, velocity, atol=2e-4)
     noise = twists[:, :2].std(axis=0) / mouse.linear_scale * mouse.full_scale
     assert np.all((noise > 2.5) & (noise < 3.5))
 
 
-def test_counts_saturate():
+def test_counts_saturate_at_full_deflection_which_reads_one_with_the_driver_defaults():
     mouse = SpaceMouse(noise_counts=0.0)
     (event,) = run(mouse, [1.0, -1.0], 0.001)
-    assert np.array_equal(event.axes[:2] * mouse.full_scale, [350, -350])
-    assert mouse.max_speed == pytest.approx(350 / 512 * 0.15)
+    assert np.array_equal(event.axes[:2] * mouse.full_scale, [512, -512])
+    np.testing.assert_array_equal(event.twist[:2], [1.0, -1.0])
+    # The relay's 0.1 m/s per unit makes full deflection its largest speed.
+    assert mouse.max_speed == pytest.approx(0.1)
+    small = SpaceMouse(noise_counts=0.0, max_counts=350, linear_scale=0.5)
+    assert small.max_speed == pytest.approx(350 / 512 * 0.5 * 0.1)
 
 
 def test_one_zero_a_static_period_after_letting_go_then_silence():

@@ -1,15 +1,18 @@
-"""The arm's controllers and command safety: speed clamp, watchdog, policy and twist control.
+"""The two sides of the FRI driver's twist interface: what the senders owe it, and what it does.
 
-Every velocity command that leaves a node of this package goes through :func:`clamp_twist`, which
-limits the norm of the linear part to ``max_linear`` (m/s) and of the angular part to
-``max_angular`` (rad/s), keeping the direction, so a clamped demonstration still points where the
-teacher pointed; the simulated arm clamps what it receives with it too.  A :class:`Watchdog` says
-whether the input that a command is built from is still fresh; a stale input means a zero
-command.  :class:`PolicyController` is the whole logic of the policy node without ROS: pose in,
-clamped twist out, zero on a stale, missing or non-finite pose.  :class:`TwistController` is the
-driver's twist controller's arithmetic (twist in, joint velocities out), which the simulated arm
-runs.  Times are integer nanoseconds of whatever clock the caller uses (the node's ROS clock, so
-``use_sim_time`` works).
+The driver's twist controller (lbr_fri_ros2_stack, ``inv_jac_ctrl``) only integrates the damped
+pseudo-inverse of the Jacobian: it holds no height, orientation or elbow posture, its clamp to
+``max_linear_velocity`` / ``max_angular_velocity`` discards its own result, and by default
+(``twist_in_tip_frame``) it reads the twist in the flange's frame.  So every sender of this
+package builds its commands with a :class:`TaskCommand`: the task's own axes from the base-frame
+command, the other axes held by feedback on the measured pose, :func:`clamp_twist` (the norm of
+the linear part to ``max_linear``, of the angular part to ``max_angular``, the direction kept),
+and the rotation into the frame the driver reads.  :class:`PolicyController` is the whole logic
+of the policy node without ROS: pose in, command out, zero on a stale, missing or non-finite
+pose.  :class:`TwistController` is the driver's arithmetic (twist in, joint velocities out),
+which the simulated arm runs, with the kinder behaviours of a simulator as options that are off
+by default.  A :class:`Watchdog` says whether an input is still fresh.  Times are integer
+nanoseconds of whatever clock the caller uses (the node's ROS clock, so ``use_sim_time`` works).
 """
 
 import math
@@ -18,11 +21,43 @@ import numpy as np
 
 from umanip_ros.core import checks
 from umanip_ros.core.data.schema import (
-    DEFAULT_ACTION, DEFAULT_STATE, field_columns, POSE_FIELDS, POSE_FRAME, TWIST_FIELDS)
+    DEFAULT_ACTION, DEFAULT_STATE, field_columns, POSE_FIELDS, POSE_FRAME, TOOL_DOWN_QUAT,
+    TWIST_FIELDS)
 from umanip_ros.core.errors import ConfigError, DataError
 from umanip_ros.core.robot import iiwa7
 
 ZERO_TWIST = np.zeros(6)
+#: Why a sender sends zero, by the status of :meth:`TaskCommand.command` (and of
+#: :meth:`PolicyController.command`): what a node logs.
+ZERO_REASONS = {'no pose': 'no valid pose yet', 'stale': 'the pose is stale',
+                'bad action': 'the policy gave a non-finite action'}
+#: 1/s: a sender corrects a height or orientation error at this rate.  The driver's damping
+#: couples a planar command into vz and rotation, which a proportional hold answers with a
+#: steady error of that coupling over the gain (1-2 mm at full speed at the far edge of the
+#: plane here); with the pose arriving a few 10 ms cycles late the loop keeps a phase margin of
+#: more than 45 degrees.
+HOLD_GAIN = 20.0
+#: The driver's damping of its pseudo-inverse (``inv_jac_ctrl.damping``).
+DRIVER_DAMPING = 0.2
+#: What the simulated driver does when the command stream stops for its timeout: the current
+#: controller sends zero joint velocity, older ones stop the controller until it is restarted.
+TIMEOUT_ACTIONS = ('zero', 'stop')
+
+#: The parameters of every node that sends commands to the driver (the relay, the policy node),
+#: name -> (default, meaning); such a node adds ``plane_z`` (unset: the first pose's height).
+SENDER_PARAMETERS = {
+    'twist_in_tip_frame': (True, "the driver's inv_jac_ctrl.twist_in_tip_frame (true: the "
+                                 'current driver, twists in lbr_link_ee; false: lbr_link_0)'),
+    'tool_orientation': (list(TOOL_DOWN_QUAT), 'tool orientation (x y z w) held while no '
+                                               'rotation is commanded'),
+    'hold_gain': (HOLD_GAIN, '1/s at which the plane and the tool orientation are held'),
+}
+
+
+def sender_options(params):
+    """The :class:`TaskCommand` options of a sender node's parameter values ``params``."""
+    return {'twist_in_tip_frame': params['twist_in_tip_frame'], 'plane_z': params['plane_z'],
+            'orientation': params['tool_orientation'], 'hold_gain': params['hold_gain']}
 
 
 def clamp_norm(v, limit):
@@ -97,12 +132,137 @@ class Watchdog:
         return 0 <= age <= self._timeout_ns
 
 
+def rotate_twist(twist6, rotation):
+    """``(R v, R w)`` of a twist ``(v, w)`` (6,) for a rotation matrix ``R`` (3, 3)."""
+    v = np.asarray(twist6, dtype=np.float64)
+    r = np.asarray(rotation, dtype=np.float64)
+    return np.concatenate([r @ v[:3], r @ v[3:]])
+
+
+class TaskCommand:
+    """A sender's side of the driver's twist interface: a task command in, the driver's twist out.
+
+    From a command ``u`` in the base frame (``lbr_link_0``, the frame of the poses and of the
+    bags), of which only the task's ``axes`` count, every twist sent is built in three steps:
+
+    1. the axes the task leaves alone are held by feedback on the measured pose, at
+       ``hold_gain``: a linear axis at its target (z at ``plane_z``; an axis without a target at
+       where the first pose was), the angular ones at the tool ``orientation`` (the components
+       of the orientation error about those axes);
+    2. the sum is clamped (:func:`clamp_twist`), since the driver does not clamp;
+    3. with ``twist_in_tip_frame`` (the driver's default) it is rotated by the measured flange
+       orientation R into the frame the driver reads it in: the driver moves the flange along
+       R^T (R u) = u.
+
+    Without a fresh pose there is nothing to rotate or hold by: the command is zero.
+
+    Parameters
+    ----------
+    axes : sequence of str
+        The twist fields the task commands (``TWIST_FIELDS``), e.g. ``('vx', 'vy')``.
+    max_linear, max_angular : float
+        Speed limits of :func:`clamp_twist`.
+    pose_timeout_s : float
+        A pose older than this gives a zero command.
+    twist_in_tip_frame : bool
+        The driver's ``inv_jac_ctrl.twist_in_tip_frame``: true for the current driver, false for
+        older ones (base frame).  It must equal the driver's setting.
+    plane_z : float or None
+        Height (m) of the plane that a task without ``vz`` moves in; None: the first pose's.
+    orientation : (4,) array_like
+        The tool orientation (x, y, z, w) that a task without angular axes keeps; tool-down by
+        default.
+    hold_gain : float
+        1/s.
+    """
+
+    def __init__(self, axes=DEFAULT_ACTION, max_linear=0.1, max_angular=0.1, pose_timeout_s=0.1,
+                 twist_in_tip_frame=True, plane_z=None, orientation=TOOL_DOWN_QUAT,
+                 hold_gain=HOLD_GAIN):
+        self.axes, columns = field_columns(axes, TWIST_FIELDS, 'axes')
+        self.max_linear = checks.positive(max_linear, 'max_linear')
+        self.max_angular = checks.positive(max_angular, 'max_angular')
+        self.watchdog = Watchdog(checks.positive(pose_timeout_s, 'pose_timeout'))
+        self.twist_in_tip_frame = bool(twist_in_tip_frame)
+        self.hold_gain = checks.non_negative(hold_gain, 'hold_gain')
+        try:
+            self.orientation = iiwa7.quaternion_to_matrix(orientation)
+        except DataError as err:
+            raise ConfigError(f'parameter \'orientation\': {err}') from err
+        self._commanded = np.zeros(6, dtype=bool)
+        self._commanded[columns] = True
+        #: Target position (3,) of the held linear axes; NaN until the first pose fills it in.
+        self.target = np.full(3, np.nan)
+        if plane_z is not None:
+            self.target[2] = checks.number(plane_z, 'plane_z')
+        self._held_linear = np.nonzero(~self._commanded[:3])[0]
+        self._held_angular = np.nonzero(~self._commanded[3:])[0]
+        self._position = self._rotation = None
+
+    def pose(self, t_ns, pose7):
+        """The measured pose (``x y z qx qy qz qw`` in the base frame) received at ``t_ns``.
+
+        Raises :class:`DataError` for values that are not 7 finite numbers, and then forgets the
+        pose before (the next command is zero).
+        """
+        p = np.asarray(pose7, dtype=np.float64).reshape(-1)
+        try:
+            if p.shape != (7,) or not np.isfinite(p).all():
+                raise DataError(f'pose: expected 7 finite numbers, got {p.tolist()!r}')
+            rotation = iiwa7.quaternion_to_matrix(p[3:])
+        except DataError:
+            self.forget()
+            raise
+        self._position, self._rotation = p[:3], rotation
+        unset = np.isnan(self.target)
+        self.target[unset] = p[:3][unset]
+        self.watchdog.feed(t_ns)
+
+    def forget(self):
+        """Drop the pose: zero until the next :meth:`pose`."""
+        self._position = self._rotation = None
+        self.watchdog.reset()
+
+    @property
+    def rotation(self):
+        """The last pose's orientation (3, 3), or None."""
+        return self._rotation
+
+    def command(self, now_ns, task_twist):
+        """The twist to send at ``now_ns`` for the base-frame task command ``task_twist`` (6,).
+
+        Returns
+        -------
+        twist6 : (6,) ndarray
+            In the driver's frame.
+        status : str
+            ``'ok'``, ``'clamped'``, or with a zero twist ``'no pose'`` (none yet, or the last
+            one was refused) and ``'stale'``.
+        """
+        if self._rotation is None:
+            return ZERO_TWIST.copy(), 'no pose'
+        if not self.watchdog.fresh(now_ns):
+            return ZERO_TWIST.copy(), 'stale'
+        u = np.where(self._commanded, np.asarray(task_twist, dtype=np.float64), 0.0)
+        held = self._held_linear
+        u[held] = self.hold_gain * (self.target[held] - self._position[held])
+        if len(self._held_angular):
+            error = iiwa7.orientation_error(self._rotation, self.orientation)
+            u[3 + self._held_angular] = self.hold_gain * error[self._held_angular]
+        clamped = clamp_twist(u, self.max_linear, self.max_angular)
+        status = 'clamped' if not np.array_equal(clamped, u) else 'ok'
+        if self.twist_in_tip_frame:
+            clamped = rotate_twist(clamped, self._rotation)
+        return clamped, status
+
+
 class PolicyController:
-    """The policy node's logic: the latest pose becomes a clamped twist command.
+    """The policy node's logic: the latest pose becomes the command the driver gets.
 
     The policy's ``state_names_`` pick the state out of the pose (``POSE_FIELDS``) and its
-    ``action_names_`` say which twist fields its action sets (``TWIST_FIELDS``); the other twist
-    fields are zero.  A policy saved without names is read as the bag schema's default state
+    ``action_names_`` say which twist fields its action sets (``TWIST_FIELDS``), in the base
+    frame; the :class:`TaskCommand` of those axes holds the others, clamps and rotates into the
+    driver's frame.  A policy saved without names is read as the bag schema's default state
     ``(x, y)`` and action ``(vx, vy)`` when its dimensions fit them.
 
     Parameters
@@ -116,13 +276,14 @@ class PolicyController:
         A pose older than this gives a zero command.
     pose_frame : str or None
         Expected ``frame_id`` of the poses; None accepts any.
+    **hold
+        ``twist_in_tip_frame``, ``plane_z``, ``orientation``, ``hold_gain`` of the
+        :class:`TaskCommand`.
     """
 
-    def __init__(self, policy, max_linear, max_angular, pose_timeout_s, pose_frame=POSE_FRAME):
+    def __init__(self, policy, max_linear, max_angular, pose_timeout_s, pose_frame=POSE_FRAME,
+                 **hold):
         self.policy = policy
-        self.max_linear = checks.positive(max_linear, 'max_linear')
-        self.max_angular = checks.positive(max_angular, 'max_angular')
-        self.watchdog = Watchdog(checks.positive(pose_timeout_s, 'pose_timeout'))
         self.pose_frame = pose_frame
         self.state_names, self._state_cols = field_columns(
             _names(policy, 'state_names_', 'n_features_in_', DEFAULT_STATE), POSE_FIELDS,
@@ -130,7 +291,17 @@ class PolicyController:
         self.action_names, self._action_cols = field_columns(
             _names(policy, 'action_names_', 'n_actions_', DEFAULT_ACTION), TWIST_FIELDS,
             'the policy\'s action_names')
+        self.sender = TaskCommand(self.action_names, max_linear, max_angular, pose_timeout_s,
+                                  **hold)
         self._state = None
+
+    @property
+    def max_linear(self):
+        return self.sender.max_linear
+
+    @property
+    def max_angular(self):
+        return self.sender.max_angular
 
     def pose(self, t_ns, pose7, frame_id=POSE_FRAME):
         """Take a pose received at ``t_ns``.
@@ -143,19 +314,18 @@ class PolicyController:
         """
         p = np.asarray(pose7, dtype=np.float64).reshape(-1)
         problem = None
-        if p.shape != (7,):
-            problem = f'expected 7 pose values, got {p.shape}'
-        elif self.pose_frame is not None and frame_id != self.pose_frame:
+        if self.pose_frame is not None and frame_id != self.pose_frame:
             problem = f'frame_id is {frame_id!r}; expected {self.pose_frame!r}'
-        elif not np.all(np.isfinite(p[self._state_cols])):
-            problem = f'state {dict(zip(self.state_names, p[self._state_cols].tolist()))} ' \
-                      'is not finite'
+        else:
+            try:
+                self.sender.pose(t_ns, p)
+            except DataError as err:
+                problem = str(err)
         if problem is not None:
             self._state = None
-            self.watchdog.reset()
+            self.sender.forget()
             return problem
         self._state = p[self._state_cols]
-        self.watchdog.feed(t_ns)
         return None
 
     def command(self, now_ns):
@@ -164,6 +334,7 @@ class PolicyController:
         Returns
         -------
         twist6 : (6,) ndarray
+            In the driver's frame (:class:`TaskCommand`).
         status : str
             ``'ok'``, ``'clamped'``, ``'no pose'`` (none yet, or the last one was refused),
             ``'stale'`` or ``'bad action'`` (the policy gave a non-finite action); every status
@@ -171,7 +342,7 @@ class PolicyController:
         """
         if self._state is None:
             return ZERO_TWIST.copy(), 'no pose'
-        if not self.watchdog.fresh(now_ns):
+        if not self.sender.watchdog.fresh(now_ns):
             return ZERO_TWIST.copy(), 'stale'
         try:
             action = np.asarray(self.policy.predict(self._state), dtype=np.float64).reshape(-1)
@@ -181,8 +352,7 @@ class PolicyController:
             return ZERO_TWIST.copy(), 'bad action'
         twist = np.zeros(6)
         twist[self._action_cols] = action
-        clamped = clamp_twist(twist, self.max_linear, self.max_angular)
-        return clamped, 'clamped' if not np.array_equal(clamped, twist) else 'ok'
+        return self.sender.command(now_ns, twist)
 
 
 def _names(policy, attr, size_attr, default):
@@ -197,66 +367,77 @@ def _names(policy, attr, size_attr, default):
 
 
 class TwistController:
-    """Joint velocities that realise a twist: the twist controller's arithmetic, without pybullet.
+    """The driver's twist controller in numpy: twist in, joint velocities out, per cycle.
+
+    As the driver does: the twist, read in the flange's frame (``twist_in_tip_frame``, the
+    current driver's default: the flange moves along R^T v, R its orientation) or in the base
+    frame (older drivers), times the damped pseudo-inverse ``J^T (J J^T + damping^2 I)^-1`` of
+    the base-frame Jacobian.  Nothing is clamped or held.  Kinder than the driver, and off
+    unless asked for: ``plane_height`` (the simulator holds the height and the tool orientation
+    itself and tracks only vx, vy) and ``posture_gain`` (it pulls the elbow towards
+    :data:`iiwa7.Q_REST` in the null space).  What the arm's own controller enforces stays:
+    joint velocities within ``velocity_fraction`` of their limits (the whole step scaled, so the
+    direction is kept) and no cycle past a position limit less ``joint_margin``.
 
     Parameters
     ----------
     control_period : float
         s, the cycle the joint step is integrated over (for the position limits).
+    twist_in_tip_frame : bool
+    damping : float
+        The driver's ``inv_jac_ctrl.damping`` (:data:`DRIVER_DAMPING`).  It makes the arm slower
+        than commanded and bends the direction where the Jacobian is weak; 0 is the undamped
+        pseudo-inverse.
     plane_height : float or None
-        z of the plane (m).  When given, the commanded vz and angular velocity are replaced by a
-        corrective term towards this height and ``orientation`` (the paper's planar task); when
-        None, the full twist is tracked as given.
+        z (m) to hold, with ``orientation``, in place of the commanded vz and angular velocity.
     orientation : (3, 3) array
-        The held tool orientation, :data:`iiwa7.TOOL_DOWN` by default.
-    height_gain, orientation_gain : float
-        1/s: a height or orientation error is corrected at this rate.
-    damping, singular_threshold : float
-        The damped least-squares step damps by up to ``damping`` as the smallest singular value
-        of the Jacobian falls below ``singular_threshold`` (none above it, so tracking is exact
-        away from singularities).
-    null_gain : float
-        1/s, the pull towards :data:`iiwa7.Q_REST` in the null space.
+        The orientation held with ``plane_height``, :data:`iiwa7.TOOL_DOWN` by default.
+    hold_gain : float
+        1/s of that hold.
+    posture_gain : float
+        1/s, the null-space pull towards :data:`iiwa7.Q_REST`; 0 (the driver) for none.
     joint_margin : float
         rad kept from every position limit.
     velocity_fraction : float
-        Joint velocities are kept below this fraction of their limits (the whole step is scaled,
-        so the Cartesian direction is kept).
+        Joint velocities are kept below this fraction of their limits.
     """
 
-    def __init__(self, control_period=0.01, plane_height=None, orientation=iiwa7.TOOL_DOWN,
-                 height_gain=5.0, orientation_gain=5.0, max_correction_linear=0.1,
-                 max_correction_angular=0.5, damping=0.05, singular_threshold=0.05,
-                 null_gain=1.0, joint_margin=iiwa7.JOINT_MARGIN, velocity_fraction=0.9):
-        self.control_period = control_period
-        self.plane_height = plane_height
+    def __init__(self, control_period=0.01, twist_in_tip_frame=True, damping=DRIVER_DAMPING,
+                 plane_height=None, orientation=iiwa7.TOOL_DOWN, hold_gain=HOLD_GAIN,
+                 posture_gain=0.0, joint_margin=iiwa7.JOINT_MARGIN, velocity_fraction=0.9):
+        self.control_period = checks.positive(control_period, 'control_period')
+        self.twist_in_tip_frame = bool(twist_in_tip_frame)
+        self.damping = checks.non_negative(damping, 'damping')
+        self.plane_height = (None if plane_height is None
+                             else checks.number(plane_height, 'plane_height'))
         self.orientation = np.asarray(orientation, dtype=np.float64)
-        self.height_gain = height_gain
-        self.orientation_gain = orientation_gain
-        self.max_correction_linear = max_correction_linear
-        self.max_correction_angular = max_correction_angular
-        self.damping = damping
-        self.singular_threshold = singular_threshold
-        self.null_gain = null_gain
+        self.hold_gain = checks.non_negative(hold_gain, 'hold_gain')
+        self.posture_gain = checks.non_negative(posture_gain, 'posture_gain')
         self.joint_margin = joint_margin
         self.velocity_fraction = velocity_fraction
+        self._damping_matrix = self.damping ** 2 * np.eye(6)
 
     def task_velocity(self, position, rotation, twist):
-        """The 6-D end-effector velocity to realise for ``twist`` at this pose."""
+        """The 6-D end-effector velocity (base frame) the controller makes of ``twist``."""
+        v = np.asarray(twist, dtype=np.float64)
+        if self.twist_in_tip_frame:
+            v = rotate_twist(v, rotation.T)
         if self.plane_height is None:
-            return np.asarray(twist, dtype=np.float64)
-        vz = self.height_gain * (self.plane_height - position[2])
-        vz = float(np.clip(vz, -self.max_correction_linear, self.max_correction_linear))
-        err = iiwa7.orientation_error(rotation, self.orientation)
-        w = clamp_norm(self.orientation_gain * err, self.max_correction_angular)
-        return np.concatenate([twist[:2], [vz], w])
+            return v
+        vz = self.hold_gain * (self.plane_height - position[2])
+        w = self.hold_gain * iiwa7.orientation_error(rotation, self.orientation)
+        return np.concatenate([v[:2], [vz], w])
 
     def joint_velocity(self, q, twist):
         """Joint velocity (7,) in rad/s for ``twist`` (6,) at joint positions ``q`` (7,)."""
         position, rotation, jac = iiwa7.kinematics(q)
         v = self.task_velocity(position, rotation, twist)
-        pinv, projector = iiwa7.damped_least_squares(jac, self.damping, self.singular_threshold)
-        dq = pinv @ v + iiwa7.redundancy_step(q, projector, self.null_gain)
+        if self.posture_gain > 0.0:
+            pinv, projector = iiwa7.damped_least_squares(jac, self.damping)
+            dq = pinv @ v + iiwa7.redundancy_step(q, projector, self.posture_gain)
+        else:
+            # The driver's damped pseudo-inverse, in its closed form (one 6x6 solve, no SVD).
+            dq = jac.T @ np.linalg.solve(jac @ jac.T + self._damping_matrix, v)
         return self.limit(q, dq)
 
     def limit(self, q, dq):

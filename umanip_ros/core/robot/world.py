@@ -1,20 +1,22 @@
 """A headless pybullet world of the iiwa 7 above a table with obstacles, under twist control.
 
-It stands in for the real robot behind the lbr_fri_ros2_stack driver: the arm takes Cartesian
-velocity commands (twists in ``lbr_link_0``) the way the driver's twist controller does -- a
-damped least-squares Jacobian step per control cycle, the twist clamped to ``max_linear`` /
-``max_angular``, joint position and velocity limits respected, and the command zeroed after
-``command_timeout`` seconds of sim time without a new one.  For the paper's task the controller
-also holds the plane: it tracks the commanded x-y velocity while a corrective term keeps the
-flange at the plane's height and the tool pointing down.  The joint steps drive pybullet's
-position motors; physics runs at ``time_step`` (2 ms) and control at ``control_period`` (10 ms,
-the FRI driver's 100 Hz).  Every contact of the arm with the table or an obstacle during a
-control cycle is recorded.  The arm carries a thin stylus below the flange (``tool_stylus`` in
-the URDF) and obstacles stand on the table up to just below the flange, so only the stylus can
-touch them: the arm passes over them, and the end effector is the near point the scenarios are
-drawn for (stylus radius 1 cm, inside the evaluation's clearance).  The same commands give the
-same trajectory, and several simulators can live in one process (each has its own pybullet
-client).
+It stands in for the real robot behind the lbr_fri_ros2_stack driver and behaves like it by
+default: the twist controller's arithmetic (:class:`.control.TwistController`: the twist read in
+the flange's frame, the driver's damped pseudo-inverse, nothing clamped or held) per control
+cycle, and after ``command_timeout`` s of sim time without a command the current driver's zero
+joint velocity (``timeout_action='zero'``) or the older driver's stopped controller
+(``'stop'``: nothing moves until :meth:`IiwaWorld.restart_controller` or :meth:`IiwaWorld.reset`).
+Kinder than the driver, each on request only: ``clamp`` (the speed limits applied),
+``hold_plane`` (the simulator holds the height and the tool orientation), ``posture_gain``
+(the elbow pulled towards its rest posture).  Joint position and velocity limits are respected,
+as the arm's own controller does.  The joint steps drive pybullet's position motors; physics
+runs at ``time_step`` (2 ms) and control at ``control_period`` (10 ms, the FRI driver's
+100 Hz).  Every contact of the arm with the table or an obstacle during a control cycle is
+recorded.  The arm carries a thin stylus below the flange (``tool_stylus`` in the URDF) and
+obstacles stand on the table up to just below the flange, so only the stylus can touch them: the
+arm passes over them, and the end effector is the near point the scenarios are drawn for
+(stylus radius 1 cm, inside the evaluation's clearance).  The same commands give the same
+trajectory, and several simulators can live in one process (each has its own pybullet client).
 """
 
 from dataclasses import dataclass
@@ -25,9 +27,10 @@ import pybullet
 
 from umanip_ros.core import checks
 from umanip_ros.core.data.schema import BASE_FRAME, EE_FRAME
-from umanip_ros.core.errors import ConfigError, DataError
+from umanip_ros.core.errors import ConfigError, DataError, UmanipError
 from umanip_ros.core.robot import iiwa7
-from umanip_ros.core.robot.control import clamp_twist, TwistController
+from umanip_ros.core.robot.control import (
+    clamp_twist, DRIVER_DAMPING, TIMEOUT_ACTIONS, TwistController)
 from umanip_ros.core.task.scenario import load_scenario
 
 # Geometry of the world around the plane (m).  The stylus hangs STYLUS_LENGTH below the flange;
@@ -149,12 +152,21 @@ class IiwaWorld:
     control_period : float
         Control cycle (s); a whole number of physics steps.  One :meth:`step` is one cycle.
     max_linear, max_angular : float
-        Norm limits of the commanded linear (m/s) and angular (rad/s) velocity.
+        Norm limits (m/s, rad/s) of the commanded twist, applied only with ``clamp``: the
+        driver declares them but does not apply them.
     command_timeout : float
-        s of sim time after a command's stamp at which it is replaced by zero.
-    hold_plane : bool
-        Track only the commanded vx, vy and hold the plane's height and the tool pointing down
-        (the paper's task); otherwise track the full twist.
+        s of sim time after a command's stamp at which ``timeout_action`` happens.
+    twist_in_tip_frame : bool
+        The driver's ``inv_jac_ctrl.twist_in_tip_frame`` (true: the current driver).
+    damping : float
+        The driver's ``inv_jac_ctrl.damping``.
+    timeout_action : str
+        ``'zero'`` (current driver) or ``'stop'`` (older drivers), see the module.
+    clamp, hold_plane : bool
+        Kinder than the driver: clamp the commanded twist; hold the plane's height and the tool
+        pointing down, tracking only vx, vy (:class:`.control.TwistController`).
+    posture_gain : float
+        Kinder than the driver when > 0: 1/s of the null-space pull to the rest posture.
     gravity : bool
     table_x, table_y : (2,) float
         The table's extent (m); its top lies ``TABLE_GAP`` below the plane.
@@ -162,7 +174,9 @@ class IiwaWorld:
 
     def __init__(self, obstacles=(), plane_height=0.30, start_xy=DEFAULT_XY, time_step=TIME_STEP,
                  control_period=0.01, max_linear=0.1, max_angular=0.1, command_timeout=0.2,
-                 hold_plane=True, gravity=True, table_x=TABLE_X, table_y=TABLE_Y):
+                 twist_in_tip_frame=True, damping=DRIVER_DAMPING, timeout_action='zero',
+                 clamp=False, hold_plane=False, posture_gain=0.0, gravity=True, table_x=TABLE_X,
+                 table_y=TABLE_Y):
         substeps = control_period / time_step
         if time_step <= 0 or control_period <= 0 or abs(substeps - round(substeps)) > 1e-9:
             raise ConfigError(f'control_period ({control_period} s) must be a positive whole '
@@ -178,13 +192,20 @@ class IiwaWorld:
         self.max_linear = float(max_linear)
         self.max_angular = float(max_angular)
         self.command_timeout = float(command_timeout)
+        self.timeout_action = checks.one_of(timeout_action, 'timeout_action', TIMEOUT_ACTIONS)
+        self.clamp = bool(clamp)
         self.controller = TwistController(
-            control_period=self.control_period,
-            plane_height=self.plane_height if hold_plane else None)
+            control_period=self.control_period, twist_in_tip_frame=twist_in_tip_frame,
+            damping=damping, plane_height=self.plane_height if hold_plane else None,
+            posture_gain=posture_gain)
+        self._holds = hold_plane or posture_gain > 0
+        #: The controller is running; false once ``timeout_action='stop'`` has stopped it.
+        self.controller_active = True
         self._steps = 0
         self._twist = np.zeros(6)
         self._stamp = -np.inf
         self._contacts = []
+        self._q = self._dq = None
         self._client = pybullet.connect(pybullet.DIRECT)
         try:
             self._build(gravity, table_x, table_y)
@@ -277,23 +298,34 @@ class IiwaWorld:
         return self._steps * self.time_step
 
     def set_twist(self, twist, t=None):
-        """Command a twist ``(vx, vy, vz, wx, wy, wz)`` in ``lbr_link_0`` (m/s, rad/s).
+        """Command a twist ``(vx, vy, vz, wx, wy, wz)`` (m/s, rad/s), in the driver's frame.
 
         ``t`` is the command's stamp in sim seconds (default: now); the command holds until
-        ``command_timeout`` after it.  The linear and angular parts are clamped to
-        ``max_linear`` / ``max_angular``.  With ``hold_plane`` only vx, vy are tracked.
+        ``command_timeout`` after it.  Clamped to ``max_linear`` / ``max_angular`` only with
+        ``clamp``; ignored while the controller is stopped.
         """
         v = np.asarray(twist, dtype=np.float64)
         if v.shape != (6,) or not np.all(np.isfinite(v)):
             raise DataError(f'twist: expected 6 finite numbers (vx vy vz wx wy wz), got {twist!r}')
-        self._twist = clamp_twist(v, self.max_linear, self.max_angular)
+        if not self.controller_active:
+            return
+        self._twist = clamp_twist(v, self.max_linear, self.max_angular) if self.clamp else v
         self._stamp = self.time if t is None else float(t)
 
     def commanded_twist(self):
-        """The twist in force now: the last command, or zero once it has timed out."""
+        """The twist in force now: the last command, or zero once it has timed out (and with
+        ``timeout_action='stop'`` the controller stops: zero until it is restarted)."""
         if self.time - self._stamp > self.command_timeout + 1e-9:
-            return np.zeros(6)
+            if self.timeout_action == 'stop' and np.isfinite(self._stamp):
+                self.controller_active = False
+            self._twist, self._stamp = np.zeros(6), -np.inf
         return self._twist.copy()
+
+    def restart_controller(self):
+        """Start a stopped controller again (what ``ros2 control switch_controllers`` does on
+        the real driver); it waits for a command, as at start-up."""
+        self.controller_active = True
+        self._twist, self._stamp = np.zeros(6), -np.inf
 
     def step(self, n=1):
         """Advance ``n`` control periods: one controller update and its physics steps each.
@@ -301,24 +333,28 @@ class IiwaWorld:
         :meth:`contacts` then holds every contact made during these ``n`` periods.
         """
         self._contacts = []
+        call = self._call
         for _ in range(int(n)):
-            q, _ = self._joint_state()
-            dq = self.controller.joint_velocity(q, self.commanded_twist())
+            q = self._q
+            twist = self.commanded_twist()
+            # A zero twist is zero joint velocity for the driver: no kinematics needed.
+            dq = (self.controller.joint_velocity(q, twist) if twist.any() or self._holds
+                  else np.zeros(len(q)))
             for k in range(self.substeps):
                 # The position target moves along the cycle's ramp from the measured q, so the
                 # motors follow the joint step without a staircase or a lead.
-                target = q + dq * (k * self.time_step)
-                self._call(pybullet.setJointMotorControlArray, self.robot, self._joints,
-                           pybullet.POSITION_CONTROL, targetPositions=target,
-                           targetVelocities=dq, forces=iiwa7.EFFORT_LIMITS,
-                           positionGains=MOTOR_POSITION_GAINS,
-                           velocityGains=MOTOR_VELOCITY_GAINS)
-                self._call(pybullet.stepSimulation)
+                call(pybullet.setJointMotorControlArray, self.robot, self._joints,
+                     pybullet.POSITION_CONTROL, targetPositions=q + dq * (k * self.time_step),
+                     targetVelocities=dq, forces=iiwa7.EFFORT_LIMITS,
+                     positionGains=MOTOR_POSITION_GAINS, velocityGains=MOTOR_VELOCITY_GAINS)
+                call(pybullet.stepSimulation)
                 self._steps += 1
                 self._record_contacts()
+            self._read_joint_state()
 
     def reset(self, xy):
-        """Put the flange at plane point ``xy`` (m) with the tool down, at rest; clear commands.
+        """Put the flange at plane point ``xy`` (m) with the tool down, at rest; clear commands
+        and restart a stopped controller.
 
         Raises :class:`ConfigError` if the point is out of reach.
         """
@@ -329,24 +365,26 @@ class IiwaWorld:
         self._call(pybullet.setJointMotorControlArray, self.robot, self._joints,
                    pybullet.POSITION_CONTROL, targetPositions=q,
                    targetVelocities=np.zeros(iiwa7.N_JOINTS), forces=iiwa7.EFFORT_LIMITS)
-        self._twist = np.zeros(6)
-        self._stamp = -np.inf
+        self._read_joint_state()
+        self.restart_controller()
         self._contacts = []
         self._call(pybullet.performCollisionDetection)
         self._record_contacts()
 
     # -- state -------------------------------------------------------------------------------
-    def _joint_state(self):
+    def _read_joint_state(self):
+        # Once per cycle: the controller, the node and the tests all read this one.
         states = self._call(pybullet.getJointStates, self.robot, self._joints)
-        return (np.array([s[0] for s in states]), np.array([s[1] for s in states]))
+        self._q = np.array([s[0] for s in states])
+        self._dq = np.array([s[1] for s in states])
 
     def joint_positions(self):
         """(7,) rad, joints ``lbr_A1`` .. ``lbr_A7``."""
-        return self._joint_state()[0]
+        return self._q.copy()
 
     def joint_velocities(self):
         """(7,) rad/s."""
-        return self._joint_state()[1]
+        return self._dq.copy()
 
     def ee_pose(self):
         """Position (3,) in m and quaternion (x, y, z, w) of ``lbr_link_ee`` in ``lbr_link_0``."""
@@ -381,6 +419,38 @@ class IiwaWorld:
         return any(bodies is None or c.body in bodies for c in self._contacts)
 
 
+#: The ``iiwa_sim`` node's parameters but ``start_xy``, name -> (default, meaning).  The defaults
+#: are the driver's behaviour.
+SIM_PARAMETERS = {
+    'scenario': ('one_obstacle', 'scenario name (config/scenarios) or path'),
+    'rate_hz': (100.0, 'control and joint-state rate (Hz)'),
+    'twist_in_tip_frame': (True, "the driver's: twist read in lbr_link_ee, else lbr_link_0"),
+    'damping': (DRIVER_DAMPING, "the driver's damping of its pseudo-inverse"),
+    'command_timeout': (0.2, 's without a command until timeout_action'),
+    'timeout_action': ('zero', 'zero (current driver) or stop (older: until restarted)'),
+    'max_linear': (0.1, 'linear speed limit (m/s), applied only with clamp'),
+    'max_angular': (0.1, 'angular speed limit (rad/s), applied only with clamp'),
+    'reset_random': (False, '~/reset draws the start from the start region'),
+    'seed': (0, 'seed of the reset_random draws'),
+    'real_time_factor': (1.0, 'sim time / wall time with publish_clock; <= 0: unpaced'),
+    'publish_clock': (False, 'own the time: step in a thread, publish /clock'),
+    'contact_period': (1.0, 's between repeated contact reports'),
+    # Kinder than the driver, off by default.
+    'clamp': (False, 'clamp the twist to max_linear / max_angular'),
+    'hold_plane': (False, 'hold the height and the tool orientation, track only vx, vy'),
+    'posture_gain': (0.0, '1/s of a pull of the elbow to its rest posture; 0: none'),
+}
+
+#: The ``iiwa_sim`` parameters that are :class:`IiwaWorld` options of the same name.
+WORLD_OPTIONS = ('twist_in_tip_frame', 'damping', 'command_timeout', 'timeout_action',
+                 'max_linear', 'max_angular', 'clamp', 'hold_plane', 'posture_gain')
+
+
+def world_options(params):
+    """The :class:`IiwaWorld` options among the node's parameter values ``params``."""
+    return {name: params[name] for name in WORLD_OPTIONS}
+
+
 class SharedWorld:
     """An :class:`IiwaWorld` of a scenario, stepped by one thread, commanded and reset by others.
 
@@ -405,6 +475,37 @@ class SharedWorld:
         self._reports = ContactReports(contact_period)
         self._rng = np.random.default_rng(seed)
 
+    @classmethod
+    def start(cls, make_world, scenario, start_xy=None, contact_period=1.0, seed=0, **options):
+        """The shared world of ``scenario`` (a name, path or :class:`Scenario`), built by
+        ``make_world(scenario, **options)`` (e.g. :meth:`IiwaWorld.from_scenario`) and reset
+        to ``start_xy`` (see :meth:`reset`); returns it and where the flange is (3,).
+
+        An unreachable ``start_xy`` closes the world and raises :class:`ConfigError`.
+        """
+        if not hasattr(scenario, 'obstacles'):
+            scenario = load_scenario(scenario)
+        shared = cls(make_world(scenario, **options), scenario, contact_period, seed)
+        try:
+            return shared, shared.reset(start_xy)[1]
+        except ConfigError as err:
+            shared.close()
+            raise ConfigError(f'start_xy: {err}') from err
+
+    def describe(self):
+        """One line: how the simulated driver behaves (for the node's start-up log)."""
+        w, c = self.world, self.world.controller
+        kinder = [name for name, on in (('clamp', w.clamp), ('hold_plane', c.plane_height
+                                        is not None), ('posture_gain', c.posture_gain > 0)) if on]
+        return (f'twist in {EE_FRAME if c.twist_in_tip_frame else BASE_FRAME}, damping '
+                f'{c.damping:g}, on timeout {w.timeout_action}; kinder than the driver: '
+                f'{", ".join(kinder) or "nothing"}')
+
+    def restart_controller(self):
+        """See :meth:`IiwaWorld.restart_controller`."""
+        with self.lock:
+            self.world.restart_controller()
+
     def command(self, twist):
         """Command a twist now (see :meth:`IiwaWorld.set_twist`)."""
         with self.lock:
@@ -422,13 +523,24 @@ class SharedWorld:
             self.world.reset(xy)
             return xy, self.world.ee_pose()[0]
 
+    def reset_reply(self, xy=None, random=False):
+        """:meth:`reset` as a service's ``(success, message)``."""
+        try:
+            xy, reached = self.reset(xy, random)
+        except UmanipError as err:
+            return False, f'reset failed: {err}'
+        return True, f'reset to [{xy[0]:.4f}, {xy[1]:.4f}]: flange at {np.round(reached, 4)} m'
+
     def step(self):
-        """One control period; returns ``(time, q, dq, contacts)``, contacts None unless due."""
+        """One control period; returns ``(time, q, dq, contacts, stopped)``, contacts None
+        unless due, ``stopped`` true when the controller stopped on a timeout in this period."""
         with self.lock:
+            active = self.world.controller_active
             self.world.step()
             q, dq = self.world.joint_positions(), self.world.joint_velocities()
             t, contacts = self.world.time, self.world.contacts()
-        return t, q, dq, contacts if self._reports.due(contacts, t) else None
+            stopped = active and not self.world.controller_active
+        return t, q, dq, contacts if self._reports.due(contacts, t) else None, stopped
 
     @property
     def time(self):

@@ -1,20 +1,21 @@
-"""Shaping space-mouse input into robot commands, and holding the latest one.
+"""Shaping space-mouse input into the teacher's command, and holding the latest one.
 
-``/spacenav/twist`` carries the driver's output, the puck's normalised deflection times the
-driver's ``linear_scale`` / ``angular_scale`` (with the 0.15 the scripted teacher emulates, full
-deflection is about 0.1 m/s, so the twist is already in m/s and rad/s).  :class:`CommandShaper`
-sets each input component below ``dead_band`` to zero, drops the axes not listed in ``axes``,
-multiplies the linear part by its ``linear_scale`` and the angular part by its ``angular_scale``
-(default 1: the driver's units are taken as m/s, rad/s), and clamps the result to
-``max_linear`` / ``max_angular`` (:func:`umanip_ros.core.robot.control.clamp_twist`).
-:class:`CommandHold` keeps the latest shaped command and gives zero once the input is older than
-``input_timeout``.
+``/spacenav/twist`` carries the space mouse driver's output: the puck's deflection normalised to
+its ``full_scale`` times the driver's ``linear_scale`` / ``angular_scale``, both 1.0 by default,
+so full deflection is +-1.0.  :class:`CommandShaper` sets each input component below
+``dead_band`` to zero, drops the axes not listed in ``axes`` (by default the planar task's vx,
+vy), multiplies the linear part by its ``linear_scale`` and the angular part by its
+``angular_scale`` (by default 0.1: full deflection is the largest speed, 0.1 m/s and
+0.1 rad/s) and clamps the result to ``max_linear`` / ``max_angular``
+(:func:`umanip_ros.core.robot.control.clamp_twist`): the teacher's command, in the base frame.
+:class:`CommandHold` keeps the latest shaped command and gives zero once the input is older
+than ``input_timeout``.
 """
 
 import numpy as np
 
 from umanip_ros.core import checks
-from umanip_ros.core.data.schema import field_columns, TWIST_FIELDS
+from umanip_ros.core.data.schema import DEFAULT_ACTION, field_columns, TWIST_FIELDS
 from umanip_ros.core.errors import DataError
 from umanip_ros.core.robot.control import clamp_twist, Watchdog, ZERO_TWIST
 
@@ -34,12 +35,12 @@ class CommandShaper:
     max_linear, max_angular : float
         Speed limits (norms), m/s and rad/s.
     axes : sequence of str
-        The twist fields (``TWIST_FIELDS``) passed on; the others are always zero, e.g.
-        ``('vx', 'vy')`` for the paper's motions in the table plane.
+        The twist fields (``TWIST_FIELDS``) passed on; the others are always zero: by default
+        ``('vx', 'vy')``, the paper's motions in the table plane.
     """
 
-    def __init__(self, linear_scale=1.0, angular_scale=1.0, dead_band=0.005, max_linear=0.1,
-                 max_angular=0.1, axes=TWIST_FIELDS):
+    def __init__(self, linear_scale=0.1, angular_scale=0.1, dead_band=0.005, max_linear=0.1,
+                 max_angular=0.1, axes=DEFAULT_ACTION):
         self.linear_scale = checks.positive(linear_scale, 'linear_scale')
         self.angular_scale = checks.positive(angular_scale, 'angular_scale')
         self.dead_band = checks.non_negative(dead_band, 'dead_band')

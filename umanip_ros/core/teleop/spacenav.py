@@ -35,9 +35,15 @@ GESTURE_STOP = 'stop'
 GESTURE_DISCARD = 'discard'
 GESTURES = (GESTURE_START, GESTURE_STOP, GESTURE_DISCARD)
 
-# The driver's defaults: counts are divided by FULL_SCALE; the puck saturates near MAX_COUNTS.
+# The driver's defaults: counts are divided by FULL_SCALE, full deflection of the puck, so that
+# it reads +-1.0 there (with the driver's linear_scale and angular_scale of 1.0).
 FULL_SCALE = 512.0
-MAX_COUNTS = 350
+MAX_COUNTS = 512
+LINEAR_SCALE = 1.0
+ANGULAR_SCALE = 1.0
+# m/s at the robot per unit of /spacenav/twist: the relay's linear_scale, which makes full
+# deflection its largest speed.
+COMMAND_SCALE = 0.1
 # 30 polls of the driver's 1 ms timer without an event, then it zeroes the output.
 STATIC_PERIOD_S = 0.03
 
@@ -101,10 +107,13 @@ class SpaceMouse:
     Parameters
     ----------
     linear_scale : float
-        The driver's ``linear_scale``: ``/spacenav/twist`` linear = normalised axis * this.  The
-        default makes the twist m/s for the robot (full deflection about 0.1 m/s).
+        The driver's ``linear_scale``: ``/spacenav/twist`` linear = normalised axis * this
+        (the driver's default, 1.0).
     angular_scale : float
         The driver's ``angular_scale``.
+    command_scale : float
+        What the hand knows of the relay: m/s at the robot per unit of ``/spacenav/twist``
+        linear (the relay's ``linear_scale``), so it pushes as far as a velocity needs.
     full_scale : float
         Counts per normalised unit (the driver's ``full_scale``).
     max_counts : int
@@ -121,11 +130,13 @@ class SpaceMouse:
     seed : int or numpy.random.Generator
     """
 
-    def __init__(self, linear_scale=0.15, angular_scale=1.0, full_scale=FULL_SCALE,
-                 max_counts=MAX_COUNTS, event_rate_hz=50.0, event_jitter=0.4, noise_counts=3.0,
+    def __init__(self, linear_scale=LINEAR_SCALE, angular_scale=ANGULAR_SCALE,
+                 command_scale=COMMAND_SCALE, full_scale=FULL_SCALE, max_counts=MAX_COUNTS,
+                 event_rate_hz=50.0, event_jitter=0.4, noise_counts=3.0,
                  static_period=STATIC_PERIOD_S, seed=0):
         for name, value in (('linear_scale', linear_scale), ('angular_scale', angular_scale),
-                            ('full_scale', full_scale), ('max_counts', max_counts),
+                            ('command_scale', command_scale), ('full_scale', full_scale),
+                            ('max_counts', max_counts),
                             ('event_rate_hz', event_rate_hz), ('static_period', static_period)):
             checks.positive(value, name)
         if not 0.0 <= checks.number(event_jitter, 'event_jitter') < 1.0:
@@ -138,6 +149,7 @@ class SpaceMouse:
                         'drop to zero mid-motion', static_period)
         self.linear_scale = float(linear_scale)
         self.angular_scale = float(angular_scale)
+        self.command_scale = float(command_scale)
         self.full_scale = float(full_scale)
         self.max_counts = int(max_counts)
         self.event_rate_hz = float(event_rate_hz)
@@ -152,14 +164,15 @@ class SpaceMouse:
 
     @property
     def max_speed(self):
-        """The largest linear speed (m/s) on one axis: the puck at ``max_counts``."""
-        return self.max_counts / self.full_scale * self.linear_scale
+        """The largest linear speed (m/s) at the robot on one axis: the puck at ``max_counts``."""
+        return self.max_counts / self.full_scale * self.linear_scale * self.command_scale
 
     def counts(self, velocity):
-        """The counts (6,) the hand holds for a planar ``velocity`` (vx, vy) in m/s, noise-free."""
+        """The counts (6,) the hand holds for a planar ``velocity`` (vx, vy) in m/s at the robot,
+        noise-free."""
         v = np.asarray(velocity, dtype=np.float64).reshape(2)
         c = np.zeros(N_AXES)
-        c[:2] = v / self.linear_scale * self.full_scale
+        c[:2] = v / (self.linear_scale * self.command_scale) * self.full_scale
         return c
 
     def _event(self, t, counts):
