@@ -1,10 +1,11 @@
-"""End to end: iiwa_sim + ee_pose + scripted_teacher as separate processes, faster than real time.
+"""End to end: iiwa_sim + ee_pose + scripted_teacher + teleop_relay as separate processes, faster
+than real time.
 
-``iiwa_sim`` owns ``/clock`` (``real_time_factor`` 4), ``ee_pose`` and ``scripted_teacher`` run
-with ``use_sim_time``, and a tiny relay in the test forwards ``/spacenav/twist`` to
-``/lbr/command/twist`` at 100 Hz of sim time, holding the last value and zeroing it once it is
-0.2 s old (the real relay is the teleop node's).  The teacher runs two demonstrations back to
-back; both must reach the goal without a contact, on different routes.
+``iiwa_sim`` owns ``/clock`` (``real_time_factor`` 4) and behaves like the FRI driver (twists read
+in the flange frame, nothing held or clamped); ``scripted_teacher`` and ``teleop_relay`` run with
+``use_sim_time``, the relay holding the scenario's plane and the tool pointing down.  The teacher
+runs two demonstrations back to back; both must reach the goal without a contact, on different
+routes, and the relay records them.
 """
 
 import json
@@ -15,42 +16,22 @@ import numpy as np
 import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped, Twist
+from geometry_msgs.msg import PoseStamped
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
 from std_msgs.msg import String
 
+from umanip_ros.core.data import bag_reader
 from umanip_ros.core.task.scenario import load_scenario
 from umanip_ros.nodes import convert
 from umanip_ros.nodes.executor import MultiThreadedExecutor
 
 SCENARIO = 'one_obstacle'
 DEMONSTRATIONS = 2
-STALE_S = 0.2
 
 pytestmark = pytest.mark.slow
-
-
-class Relay(Node):
-    """/spacenav/twist -> /lbr/command/twist at 100 Hz of the node's clock, zero when stale."""
-
-    def __init__(self, context):
-        super().__init__('test_relay', context=context,
-                         parameter_overrides=[Parameter('use_sim_time', value=True)])
-        self._last, self._last_ns = None, None
-        self._pub = self.create_publisher(Twist, '/lbr/command/twist', QoSProfile(depth=1))
-        self.create_subscription(Twist, '/spacenav/twist', self._on_twist, 10)
-        self.create_timer(0.01, self._tick)
-
-    def _on_twist(self, msg):
-        self._last, self._last_ns = msg, self.get_clock().now().nanoseconds
-
-    def _tick(self):
-        fresh = self._last is not None and \
-            self.get_clock().now().nanoseconds - self._last_ns <= STALE_S * 1e9
-        self._pub.publish(self._last if fresh else Twist())
 
 
 class Watch(Node):
@@ -91,7 +72,10 @@ def test_teacher_demonstrations_reach_the_goal_without_contact(node_processes, t
     scenario = load_scenario(SCENARIO)
     node_processes('umanip_ros.nodes.iiwa_sim', {'scenario': SCENARIO, 'publish_clock': True,
                                                  'real_time_factor': 4.0})
-    node_processes('umanip_ros.nodes.ee_pose', {'use_sim_time': True})
+    node_processes('umanip_ros.nodes.ee_pose')
+    node_processes('umanip_ros.nodes.teleop_relay', {
+        'use_sim_time': True, 'output_dir': str(tmp_path), 'session': 'demos',
+        'plane_z': scenario.height})
     node_processes('umanip_ros.nodes.scripted_teacher', {
         'scenario': SCENARIO, 'use_sim_time': True, 'autostart': True,
         'demonstrations': DEMONSTRATIONS, 'pause_s': 0.5})
@@ -99,8 +83,7 @@ def test_teacher_demonstrations_reach_the_goal_without_contact(node_processes, t
     context = Context()
     rclpy.init(context=context)
     executor = MultiThreadedExecutor(num_threads=2, context=context)
-    relay, watch = Relay(context), Watch(context)
-    executor.add_node(relay)
+    watch = Watch(context)
     executor.add_node(watch)
     spinner = threading.Thread(target=executor.spin, daemon=True)
     spinner.start()
@@ -123,7 +106,6 @@ def test_teacher_demonstrations_reach_the_goal_without_contact(node_processes, t
     finally:
         executor.shutdown(timeout_sec=2.0)
         spinner.join(timeout=5.0)
-        relay.destroy_node()
         watch.destroy_node()
         context.try_shutdown()
 
@@ -137,3 +119,14 @@ def test_teacher_demonstrations_reach_the_goal_without_contact(node_processes, t
     assert not touching, touching[:3]
     assert scenario.in_goal(poses[-1, :2])
     assert np.abs(poses[:, 2] - scenario.height).max() < 0.003
+    # The relay recorded the demonstrations whose start press it heard: the teacher starts at
+    # once, so the first press may come before the two have found each other (the demo waits for
+    # that; here the second demonstration is recorded at least).  The stop press reaches the
+    # relay a moment after the teacher's status.
+    deadline = time.monotonic() + 10.0
+    while not list((tmp_path / 'demos').glob('demo_*/metadata.yaml')):
+        assert time.monotonic() < deadline, logs(tmp_path)
+        time.sleep(0.1)
+    time.sleep(0.5)
+    dataset = bag_reader.read_dataset(tmp_path / 'demos')
+    assert 1 <= dataset.n_episodes <= DEMONSTRATIONS and len(dataset) > 500

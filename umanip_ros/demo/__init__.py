@@ -12,8 +12,10 @@ ends at the goal (success), at the first contact on ``/lbr/sim/contact`` (collis
 run as separate processes (the default: each node has an interpreter of its own, so the graph uses
 every core) or all in this process on one :class:`MultiThreadedExecutor` (``--embedded``). The demo
 uses its own ``ROS_DOMAIN_ID`` and keeps discovery on the loopback interface, for itself and its
-child processes.  The relay stays out of the evaluation graph: it would republish its (zero)
-command beside the policy's.
+child processes.  ``iiwa_sim`` behaves like the FRI driver (twists read in the flange frame, no
+hold, no clamp); the relay and the policy node hold the plane and the tool themselves and send in
+the driver's frame.  The relay stays out of the evaluation graph, so the policy node drives alone
+there (``relay_node`` empty).
 """
 
 import time

@@ -36,6 +36,8 @@ CALL_TIMEOUT_S = 20.0
 EMBEDDED_SWITCH_INTERVAL_S = 0.0005
 #: Nodes that get a single-threaded executor of their own in one-process mode.
 OWN_EXECUTOR = ('teleop_relay',)
+#: Nodes that own the clock or need none.
+CLOCKLESS = ('iiwa_sim', 'ee_pose')
 #: Nodes whose INFO lines would flood the console (a reset per trial): WARN and up only.
 QUIET = ('iiwa_sim', 'ee_pose', 'scripted_teacher', 'teleop_relay', 'policy')
 
@@ -96,8 +98,9 @@ class Graph:
         self._spinner.start()
 
     def start(self, name, **params):
-        # Everybody follows the simulator's /clock, which it owns.
-        params.setdefault('use_sim_time', name != 'iiwa_sim')
+        # Everybody follows the simulator's /clock, which it owns, but ee_pose: it stamps every
+        # pose with its joint state's stamp and reads no clock, so /clock would only cost it CPU.
+        params.setdefault('use_sim_time', name not in CLOCKLESS)
         module, cls_name = NODES[name]
         if self.processes:
             args = [a for k, v in params.items() for a in ('-p', f'{k}:={_ros_value(v)}')]

@@ -48,7 +48,10 @@ def record_and_curate(scenario, out, n_demos, params, opts, log, progress):
         graph.start('iiwa_sim', scenario=source, publish_clock=True,
                     real_time_factor=float(opts.record_rtf))
         graph.start('ee_pose')
-        graph.start('teleop_relay', output_dir=str(out), session='demos')
+        # The relay holds the scenario's plane and the tool pointing down, in the frame the
+        # simulated driver reads (its default, as the current driver's).
+        graph.start('teleop_relay', output_dir=str(out), session='demos',
+                    plane_z=float(scenario.height))
         # The teacher's first button press must find the relay listening.
         if not w.client('trigger', '/teleop_relay/start_demo').wait_for_service(
                 timeout_sec=START_TIMEOUT_S):
@@ -112,7 +115,9 @@ def evaluate_policies(scenario, out, models, n_trials, opts, log):
             graph.start('iiwa_sim', scenario=source, publish_clock=True,
                         real_time_factor=float(opts.eval_rtf))
             graph.start('ee_pose')
-            graph.start('policy', model_path=model, enabled=False)
+            # No relay in this graph: the policy drives alone (relay_node '').
+            graph.start('policy', model_path=model, enabled=False, relay_node='',
+                        plane_z=float(scenario.height))
             _wait(lambda: w.client('set_bool', '/policy/enable').service_is_ready(),
                   START_TIMEOUT_S, f'{tag} /policy/enable', graph)
             trials = []
