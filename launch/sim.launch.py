@@ -1,10 +1,12 @@
 """The simulated robot and operator: iiwa_sim + ee_pose + scripted_teacher.
 
-``ros2 launch umanip_ros sim.launch.py`` runs the pybullet iiwa 7 in real time, like the real
-driver; ``publish_clock:=true real_time_factor:=0.0`` runs the graph on sim time as fast as the
+``ros2 launch umanip_ros sim.launch.py`` runs the pybullet iiwa 7 in real time and as the real
+FRI driver with its twist controller behaves (twists read in the flange frame, nothing held or
+clamped); ``publish_clock:=true real_time_factor:=0.0`` runs the graph on sim time as fast as the
 simulator can go.  The teacher's ``/spacenav/twist`` reaches the robot through the teleoperation
-relay (``/spacenav/twist`` -> ``/lbr/command/twist``), which this file does not start.  Each
-node reads its defaults from ``config/<node>.yaml``; the arguments below override them.
+relay, which holds the plane and the tool orientation: ``ros2 launch umanip_ros
+teleop.launch.py spacenav:=false`` (with ``use_sim_time:=true`` beside ``publish_clock:=true``).
+Each node reads its defaults from ``config/<node>.yaml``; the arguments below override them.
 """
 
 from launch import LaunchDescription
@@ -42,8 +44,9 @@ def generate_launch_description():
              parameters=[config('iiwa_sim'),
                          {'scenario': scenario, 'publish_clock': publish_clock,
                           'real_time_factor': real_time_factor}]),
+        # ee_pose stamps each pose with its joint state's stamp: it needs no clock.
         Node(package=PACKAGE, executable='ee_pose', name='ee_pose', output='screen',
-             parameters=[config('ee_pose'), {'use_sim_time': publish_clock}]),
+             parameters=[config('ee_pose')]),
         Node(package=PACKAGE, executable='scripted_teacher', name='scripted_teacher',
              output='screen',
              parameters=[config('scripted_teacher'),

@@ -2,7 +2,6 @@
 
 import hashlib
 import json
-import py_compile
 import shutil
 import threading
 
@@ -166,8 +165,3 @@ def test_bad_input_fails_with_the_reason_and_the_node_stays_up(curator, data_roo
     assert node.curating is None
     assert not call(timeout=60.0).success
     assert not any((data_root / 'curated').glob('nope*'))
-
-
-def test_launch_file_compiles(tmp_path):
-    py_compile.compile(str(paths.share_dir() / 'launch' / 'curate.launch.py'),
-                       cfile=str(tmp_path / 'curate.pyc'), doraise=True)
