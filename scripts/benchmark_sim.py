@@ -20,7 +20,6 @@ import json
 import os
 import subprocess
 import sys
-import threading
 import time
 
 
@@ -39,22 +38,31 @@ def core_rtf(scenario, cycles):
                 'real_time_factor': round(sim.time / wall, 1)}
 
 
+def _cpu_s(pid):
+    """CPU seconds (user + system, all threads) that process ``pid`` has used so far."""
+    fields = open(f'/proc/{pid}/stat').read().rpartition(')')[2].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
 def node_rtf(scenario, seconds, with_ee_pose):
     import rclpy
     from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
     from rclpy.node import Node
-    from rclpy.qos import QoSProfile, qos_profile_sensor_data
+    from rclpy.qos import QoSProfile, qos_profile_sensor_data, ReliabilityPolicy
+    from rclpy.serialization import deserialize_message
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
 
     from umanip_ros.core.data.schema import CLOCK_TOPIC, JOINT_STATE_TOPIC
+    from umanip_ros.nodes.input_thread import NotByTheExecutor, take_waiting
 
     nodes = [('umanip_ros.nodes.iiwa_sim', ['-p', f'scenario:={scenario}',
                                             '-p', 'publish_clock:=true',
                                             '-p', 'real_time_factor:=0.0'])]
     if with_ee_pose:
-        nodes.append(('umanip_ros.nodes.ee_pose', ['-p', 'use_sim_time:=true']))
+        # As the demo runs it: ee_pose stamps poses with the joint states' stamps, no clock.
+        nodes.append(('umanip_ros.nodes.ee_pose', []))
     procs = [subprocess.Popen([sys.executable, '-m', module, '--ros-args', *args],
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                               env=os.environ.copy())
@@ -62,49 +70,65 @@ def node_rtf(scenario, seconds, with_ee_pose):
     context = Context()
     rclpy.init(context=context)
     node = Node('benchmark_sim', context=context)
-    lock = threading.Lock()
-    clocks, states = [], []
+    # The listener takes the serialized messages straight off a wait set of its own (no executor,
+    # no deserialisation but of the clocks it needs), so that it takes as little CPU from the
+    # simulator as it can; /clock as every sim-time node subscribes it, best effort.
+    subs = [node.create_subscription(msg_type, topic, lambda msg: None, qos, raw=True,
+                                     callback_group=NotByTheExecutor())
+            for msg_type, topic, qos in (
+                (Clock, CLOCK_TOPIC, QoSProfile(depth=10,
+                                                reliability=ReliabilityPolicy.BEST_EFFORT)),
+                (JointState, JOINT_STATE_TOPIC, qos_profile_sensor_data))]
+    wait_set = _rclpy.WaitSet(2, 0, 0, 0, 0, 0, context.handle)
+    counts, first, last = [0, 0], None, None
 
-    def on_clock(msg):
-        with lock:
-            clocks.append((time.perf_counter(), msg.clock.sec + msg.clock.nanosec * 1e-9))
+    def listen(until):
+        nonlocal first, last
+        while time.monotonic() < until:
+            wait_set.clear_entities()
+            for sub in subs:
+                wait_set.add_subscription(sub.handle)
+            wait_set.wait(100_000_000)
+            for i, sub in enumerate(subs):
+                data = take_waiting(sub)
+                while data is not None:
+                    counts[i] += 1
+                    if i == 0:
+                        last = (time.perf_counter(), data)
+                        first = first or last
+                    data = take_waiting(sub)
 
-    def on_state(msg):
-        with lock:
-            states.append(time.perf_counter())
+    def sim_s(clock):
+        c = deserialize_message(clock[1], Clock).clock
+        return c.sec + c.nanosec * 1e-9
 
-    node.create_subscription(Clock, CLOCK_TOPIC, on_clock, QoSProfile(depth=10))
-    node.create_subscription(JointState, JOINT_STATE_TOPIC, on_state,
-                             qos_profile_sensor_data)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
     try:
         deadline = time.monotonic() + 30.0
-        while not (clocks and states) and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.1)
-        if not (clocks and states):
+        while not all(counts) and time.monotonic() < deadline:
+            listen(time.monotonic() + 0.1)
+        if not all(counts):
             raise RuntimeError('no /clock or /lbr/joint_states from iiwa_sim within 30 s')
-        with lock:
-            clocks.clear()
-            states.clear()
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.1)
-        with lock:
-            (w0, s0), (w1, s1) = clocks[0], clocks[-1]
-            n_clocks, n_states = len(clocks), len(states)
+        counts[:], first = [0, 0], None
+        cpu0 = [_cpu_s(p.pid) for p in procs] + [time.process_time()]
+        listen(time.monotonic() + seconds)
+        cpu1 = [_cpu_s(p.pid) for p in procs] + [time.process_time()]
+        (w0, s0), (w1, s1) = (first[0], sim_s(first)), (last[0], sim_s(last))
     finally:
-        executor.shutdown()
         node.destroy_node()
         context.try_shutdown()
         for p in procs:
             p.terminate()
         for p in procs:
             p.wait(timeout=10)
+    names = [module.rsplit('.', 1)[-1] for module, _ in nodes] + ['listener']
     return {'sim_s': round(s1 - s0, 2), 'wall_s': round(w1 - w0, 2),
             'real_time_factor': round((s1 - s0) / (w1 - w0), 1),
-            'clock_msgs_per_wall_s': round(n_clocks / (w1 - w0)),
-            'joint_states_per_sim_s': round(n_states / (s1 - s0), 1)}
+            'clock_msgs_per_wall_s': round(counts[0] / (w1 - w0)),
+            'joint_states_per_sim_s': round(counts[1] / (s1 - s0), 1),
+            # CPU seconds each process spent per simulated second: what the factor would be on
+            # an idle machine follows from these, whatever else ran meanwhile.
+            'cpu_s_per_sim_s': {n: round((b - a) / (s1 - s0), 4)
+                                for n, a, b in zip(names, cpu0, cpu1)}}
 
 
 def main(argv=None):
@@ -125,10 +149,12 @@ def main(argv=None):
           f"{core['real_time_factor']}", flush=True)
     for key, with_ee_pose in (('node', False), ('node_with_ee_pose', True)):
         results[key] = n = node_rtf(args.scenario, args.seconds, with_ee_pose)
+        cpu = ', '.join(f'{name} {c * 1e3:.1f}' for name, c in n['cpu_s_per_sim_s'].items())
         print(f"iiwa_sim node, real_time_factor=0{' + ee_pose' if with_ee_pose else ''}: "
               f"{n['sim_s']} s of /clock in {n['wall_s']} s -> real-time factor "
               f"{n['real_time_factor']} ({n['clock_msgs_per_wall_s']} /clock per wall second, "
-              f"{n['joint_states_per_sim_s']} joint states received per sim second)", flush=True)
+              f"{n['joint_states_per_sim_s']} joint states received per sim second; CPU ms per "
+              f"sim second: {cpu})", flush=True)
     if args.json:
         with open(args.json, 'w') as f:
             json.dump(results, f, indent=2)

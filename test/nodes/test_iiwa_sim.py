@@ -334,7 +334,7 @@ def test_reset_to_a_requested_point_and_to_random_starts(sim_graph):
 
 
 def test_clock_drives_sim_time_nodes(sim_graph):
-    graph, sim, probe, poses = sim_graph(real_time_factor=0.0)
+    graph, sim, probe, poses = sim_graph(real_time_factor=4.0)
     clocks, states, ticks = [], [], []
     probe.create_subscription(Clock, '/clock', lambda m: clocks.append(m.clock),
                               QoSProfile(depth=100))

@@ -11,6 +11,12 @@ schedule of items with it; :func:`run_paced` steps a simulation at a real-time f
 import threading
 import time
 
+#: Unpaced, the loop hands the interpreter to the process's other threads this often (s): a
+#: callback waiting for it waits no longer, and the yield, a system call that a busy machine
+#: answers by running other processes first, costs no more than it must (once a cycle, it took
+#: a fifth of the simulator's CPU time).
+YIELD_S = 0.002
+
 
 class Pacer:
     """How long to wait for each due time, keeping the intervals when the loop falls behind.
@@ -64,12 +70,16 @@ def run_paced(cycle, sim_time, real_time_factor, stop, max_late_s=0.25):
 
     ``sim_time()`` is the simulation's time (s); ``real_time_factor`` sim seconds pass per wall
     second, or as many as the machine manages when it is <= 0 (the interpreter is handed to the
-    other threads between cycles).  Behind by more than ``max_late_s`` of wall time, the loop
-    shifts its schedule instead of catching up.
+    other threads every :data:`YIELD_S` of wall time).  Behind by more than ``max_late_s`` of
+    wall time, the loop shifts its schedule instead of catching up.
     """
     if real_time_factor <= 0:
+        next_yield = time.monotonic()
         while not stop.is_set() and cycle():
-            time.sleep(0)
+            now = time.monotonic()
+            if now >= next_yield:
+                time.sleep(0)
+                next_yield = now + YIELD_S
         return
     sim0 = sim_time()
     pacer = Pacer(time.monotonic(), max_late_s)
