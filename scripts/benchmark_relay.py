@@ -6,9 +6,10 @@ default executor; this script is the space mouse and the robot, the space mouse 
 its own (``--sender process``, as on the robot; ``--sender thread`` puts it beside the
 receiver in this process).  The space mouse publishes ``/spacenav/twist``
 at ``--rate`` (1000 Hz) for ``--duration`` s with a sequence number in ``linear.x`` (the relay
-runs with scale 1, no dead band and no effective speed limit, so its command carries the number
-unchanged) and ``/lbr/state/pose`` at ``--pose-rate`` (100 Hz), and records one demonstration
-meanwhile through ``~/start_demo`` / ``~/stop_demo``.
+runs with scale 1, no dead band, no effective speed limit, twists in the base frame and the
+poses on its plane with the tool down, so that nothing is held and its command carries the
+number unchanged) and ``/lbr/state/pose`` at ``--pose-rate`` (100 Hz), and records one
+demonstration meanwhile through ``~/start_demo`` / ``~/stop_demo``.
 
 First, for ``MACHINE_CHECK_S`` (5 s), a loop that only sleeps 1 ms counts how often and how
 long the machine holds it up by more than 5 ms: the floor under any latency measured after.
@@ -136,6 +137,7 @@ class Sender:
 
     def stream(self, first, n, rate, pose_every):
         """Publish inputs ``first .. first + n - 1`` at ``rate``; returns the poses sent."""
+        from umanip_ros.core.data.schema import TOOL_DOWN_QUAT
         from umanip_ros.nodes import convert
         twist = self.Twist()
         poses = 0
@@ -150,7 +152,7 @@ class Sender:
             self.twist_pub.publish(twist)
             if k % pose_every == 0:
                 self.pose_pub.publish(convert.array_to_pose(
-                    [0.5, 0.0, 0.3, 1.0, 0.0, 0.0, 0.0], time.time_ns()))
+                    [0.5, 0.0, 0.3, *TOOL_DOWN_QUAT], time.time_ns()))
                 poses += 1
         return poses, time.perf_counter() - t0
 
@@ -259,6 +261,8 @@ def main(argv=None):
         [sys.executable, '-m', 'umanip_ros.nodes.teleop_relay', '--ros-args',
          '-p', f'output_dir:={out}', '-p', f'session:={SESSION}', '-p', f'storage:={args.storage}',
          '-p', 'max_linear:=1.0e12', '-p', 'dead_band:=0.0', '-p', 'input_timeout:=1.0',
+         '-p', 'linear_scale:=1.0', '-p', 'twist_in_tip_frame:=false', '-p', 'plane_z:=0.3',
+         '-p', 'pose_timeout:=1.0e6',
          '--log-level', 'warn'], env=os.environ.copy())
     rclpy.init()
     node = rclpy.create_node('benchmark_relay')

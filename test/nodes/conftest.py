@@ -68,6 +68,13 @@ class Graph:
     def wait_for(self, predicate, timeout=10.0, what='the condition'):
         return wait_until(predicate, timeout, what)
 
+    def call(self, client, request, what, timeout=10.0):
+        """Call a service once it is there; its response (fails after ``timeout`` s each)."""
+        self.wait_for(client.service_is_ready, timeout, f'the {what} service')
+        future = client.call_async(request)
+        self.wait_for(future.done, timeout, f'the {what} reply')
+        return future.result()
+
     def close(self):
         self._stop.set()
         if self._thread is not None:

@@ -77,13 +77,6 @@ class Arm:
         return [s for i, s in enumerate(sources) if i == 0 or s != sources[i - 1]]
 
 
-def call(graph, client, request, what):
-    graph.wait_for(client.service_is_ready, 10.0, f'{what} service')
-    future = client.call_async(request)
-    graph.wait_for(future.done, 10.0, f'{what} reply')
-    return future.result()
-
-
 def relay_and_arm(graph, tmp_path):
     graph.add(TeleopRelay(context=graph.context, parameter_overrides=[
         Parameter(k, value=v) for k, v in {'output_dir': str(tmp_path), 'session': 's',
@@ -104,11 +97,11 @@ def test_relay_and_policy_take_turns_and_never_interleave(ros_graph, tmp_path):
     time.sleep(0.3)
     assert arm.runs() == ['relay']
     for turn in range(3):
-        reply = call(graph, enable, SetBool.Request(data=True), 'enable')
+        reply = graph.call(enable, SetBool.Request(data=True), 'enable')
         assert reply.success and 'took the arm from /teleop_relay' in reply.message
         graph.wait_for(lambda: arm.runs()[-1] == 'policy', 5.0, 'the policy driving')
         time.sleep(0.3)
-        reply = call(graph, enable, SetBool.Request(data=False), 'disable')
+        reply = graph.call(enable, SetBool.Request(data=False), 'disable')
         assert reply.success and 'gave the arm back' in reply.message
         graph.wait_for(lambda: arm.runs()[-1] == 'relay', 5.0, 'the relay driving again')
         time.sleep(0.2)
@@ -133,8 +126,8 @@ def test_a_second_source_is_refused_while_one_drives(ros_graph, tmp_path):
     policy = graph.add(PolicyRunner(policy=_Sideways(), context=graph.context,
                                     parameter_overrides=[Parameter(k, value=v)
                                                          for k, v in SENDER.items()]))
-    reply = call(graph, arm.node.create_client(SetBool, '/policy/enable'),
-                 SetBool.Request(data=True), 'enable')
+    reply = graph.call(arm.node.create_client(SetBool, '/policy/enable'),
+                       SetBool.Request(data=True), 'enable')
     assert not reply.success and '/replay' in reply.message and not policy.enabled
     graph.wait_for(replay.done.done, 10.0, 'the end of the playback')
     assert replay.done.result() == n
@@ -144,7 +137,7 @@ def test_a_second_source_is_refused_while_one_drives(ros_graph, tmp_path):
     owner = arm.node.create_client(SetParameters, '/teleop_relay/set_parameters')
     request = SetParameters.Request(parameters=[
         Parameter('command_owner', Parameter.Type.STRING, '/someone').to_parameter_msg()])
-    assert call(graph, owner, request, 'set_parameters').results[0].successful
+    assert graph.call(owner, request, 'set_parameters').results[0].successful
     request.parameters[0].value.string_value = '/else'
-    result = call(graph, owner, request, 'set_parameters').results[0]
+    result = graph.call(owner, request, 'set_parameters').results[0]
     assert not result.successful and '/someone' in result.reason

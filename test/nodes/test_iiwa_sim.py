@@ -117,13 +117,6 @@ def sim_now(node):
     return node.get_clock().now().nanoseconds * 1e-9
 
 
-def call(graph, client, request, what):
-    graph.wait_for(client.service_is_ready, 10.0, f'{what} service')
-    future = client.call_async(request)
-    graph.wait_for(future.done, 10.0, f'{what} reply')
-    return future.result()
-
-
 def test_yaml_matches_declared_defaults(ros_graph, declared_defaults):
     graph = ros_graph()
     node = IiwaSimulator(context=graph.context)
@@ -237,7 +230,7 @@ def test_an_older_driver_stops_its_controller_until_restarted(sim_graph):
     with sim.lock:
         assert not sim.sim.controller_active
     assert abs(push(0.5)) < 0.0005                # stopped: commands are ignored
-    assert call(graph, restart, Trigger.Request(), 'restart_controller').success
+    assert graph.call(restart, Trigger.Request(), 'restart_controller').success
     assert push(0.5) > 0.005
 
 
@@ -289,11 +282,11 @@ def test_reset_to_a_requested_point_and_to_random_starts(sim_graph):
     def set_param(name, kind, value):
         request = SetParameters.Request()
         request.parameters = [Parameter(name, kind, value).to_parameter_msg()]
-        return call(graph, set_params, request, 'set_parameters').results[0]
+        return graph.call(set_params, request, 'set_parameters').results[0]
 
     def reset_and_wait(expect):
         t_reset = sim_now(probe)
-        reply = call(graph, reset, Trigger.Request(), 'reset')
+        reply = graph.call(reset, Trigger.Request(), 'reset')
         assert reply.success, reply.message
 
         def arrived():
@@ -318,14 +311,14 @@ def test_reset_to_a_requested_point_and_to_random_starts(sim_graph):
     # Malformed and unreachable points are refused, and the node stays up.
     assert not set_param('start_xy', Parameter.Type.DOUBLE_ARRAY, [0.1]).successful
     assert set_param('start_xy', Parameter.Type.DOUBLE_ARRAY, [3.0, 0.0]).successful
-    reply = call(graph, reset, Trigger.Request(), 'reset')
+    reply = graph.call(reset, Trigger.Request(), 'reset')
     assert not reply.success and 'not reachable' in reply.message
 
     # reset_random: points from the start region, different each time.
     assert set_param('reset_random', Parameter.Type.BOOL, True).successful
     points = []
     for _ in range(2):
-        call(graph, reset, Trigger.Request(), 'reset')
+        graph.call(reset, Trigger.Request(), 'reset')
         t_reset = sim_now(probe)
         graph.wait_for(lambda: poses.last()[0] > t_reset + 0.05, 10.0, 'a pose after reset')
         points.append(poses.last()[1][:2])

@@ -323,10 +323,7 @@ def test_it_falls_silent_while_another_source_drives(relay_graph):
     def owner(value):
         request = SetParameters.Request(parameters=[
             Parameter('command_owner', Parameter.Type.STRING, value).to_parameter_msg()])
-        graph.wait_for(set_owner.service_is_ready, 10.0, 'the relay\'s parameters')
-        future = set_owner.call_async(request)
-        graph.wait_for(future.done, 10.0, 'set_parameters')
-        return future.result().results[0]
+        return graph.call(set_owner, request, 'set_parameters').results[0]
 
     graph.wait_for(lambda: len(probe.received()) > 5, 5.0, 'the relay\'s stream')
     assert owner('/policy').successful
