@@ -11,5 +11,5 @@ policy:
     relay_node: /teleop_relay   # takes the arm from this relay while enabled; '' for none
     twist_in_tip_frame: true    # must equal the driver's inv_jac_ctrl.twist_in_tip_frame
     tool_orientation: [0.0, 1.0, 0.0, 0.0]   # held tool orientation (x y z w): tool down
-    hold_gain: 20.0       # 1/s at which the plane and the tool orientation are held
+    hold_gain: 5.0        # 1/s at which the plane and the tool orientation are held
     # plane_z: 0.55       # height (m) of the plane held; unset: the first pose's height

@@ -33,10 +33,11 @@ ZERO_REASONS = {'no pose': 'no valid pose yet', 'stale': 'the pose is stale',
                 'bad action': 'the policy gave a non-finite action'}
 #: 1/s: a sender corrects a height or orientation error at this rate.  The driver's damping
 #: couples a planar command into vz and rotation, which a proportional hold answers with a
-#: steady error of that coupling over the gain (1-2 mm at full speed at the far edge of the
-#: plane here); with the pose arriving a few 10 ms cycles late the loop keeps a phase margin of
-#: more than 45 degrees.
-HOLD_GAIN = 20.0
+#: steady error of that coupling over the gain (a few mm at full speed at the far edge of the
+#: plane here).  A higher gain shrinks it but loses the loop to the pose's delay: a gain times
+#: delay above about 1.5 oscillates, and faster than real time on a busy machine the pose comes
+#: 100-200 ms of sim time late.
+HOLD_GAIN = 5.0
 #: The driver's damping of its pseudo-inverse (``inv_jac_ctrl.damping``).
 DRIVER_DAMPING = 0.2
 #: What the simulated driver does when the command stream stops for its timeout: the current
