@@ -198,13 +198,17 @@ class TaskCommand:
             self.target[2] = checks.number(plane_z, 'plane_z')
         self._held_linear = np.nonzero(~self._commanded[:3])[0]
         self._held_angular = np.nonzero(~self._commanded[3:])[0]
+        self._commanded_list = self._commanded.tolist()
         self._position = self._rotation = None
+        self._rows = self._hold = None
 
     def pose(self, t_ns, pose7):
         """The measured pose (``x y z qx qy qz qw`` in the base frame) received at ``t_ns``.
 
-        Raises :class:`DataError` for values that are not 7 finite numbers, and then forgets the
-        pose before (the next command is zero).
+        The hold's feedback is computed here, once per pose, so that a command (the relay sends
+        one per space-mouse input, up to 1 kHz) only adds and rotates.  Raises
+        :class:`DataError` for values that are not 7 finite numbers, and then forgets the pose
+        before (the next command is zero).
         """
         p = np.asarray(pose7, dtype=np.float64).reshape(-1)
         try:
@@ -214,14 +218,22 @@ class TaskCommand:
         except DataError:
             self.forget()
             raise
-        self._position, self._rotation = p[:3], rotation
         unset = np.isnan(self.target)
         self.target[unset] = p[:3][unset]
+        hold = np.zeros(6)
+        held = self._held_linear
+        hold[held] = self.hold_gain * (self.target[held] - p[held])
+        if len(self._held_angular):
+            error = iiwa7.orientation_error(rotation, self.orientation)
+            hold[3 + self._held_angular] = self.hold_gain * error[self._held_angular]
+        self._position, self._rotation = p[:3], rotation
+        self._rows, self._hold = rotation.tolist(), hold.tolist()
         self.watchdog.feed(t_ns)
 
     def forget(self):
         """Drop the pose: zero until the next :meth:`pose`."""
         self._position = self._rotation = None
+        self._rows = self._hold = None
         self.watchdog.reset()
 
     @property
@@ -244,17 +256,23 @@ class TaskCommand:
             return ZERO_TWIST.copy(), 'no pose'
         if not self.watchdog.fresh(now_ns):
             return ZERO_TWIST.copy(), 'stale'
-        u = np.where(self._commanded, np.asarray(task_twist, dtype=np.float64), 0.0)
-        held = self._held_linear
-        u[held] = self.hold_gain * (self.target[held] - self._position[held])
-        if len(self._held_angular):
-            error = iiwa7.orientation_error(self._rotation, self.orientation)
-            u[3 + self._held_angular] = self.hold_gain * error[self._held_angular]
-        clamped = clamp_twist(u, self.max_linear, self.max_angular)
-        status = 'clamped' if not np.array_equal(clamped, u) else 'ok'
+        # Plain floats: six of them, at up to 1 kHz, where numpy's per-call cost would be most
+        # of the work.
+        u = [float(t) if c else h
+             for t, c, h in zip(np.asarray(task_twist, dtype=np.float64).reshape(6).tolist(),
+                                self._commanded_list, self._hold)]
+        status = 'ok'
+        for part, limit in ((slice(0, 3), self.max_linear), (slice(3, 6), self.max_angular)):
+            norm = math.sqrt(sum(v * v for v in u[part]))
+            if norm > limit:
+                u[part] = [v * (limit / norm) for v in u[part]]
+                status = 'clamped'
         if self.twist_in_tip_frame:
-            clamped = rotate_twist(clamped, self._rotation)
-        return clamped, status
+            (a, b, c), (d, e, f), (g, h, i) = self._rows
+            vx, vy, vz, wx, wy, wz = u
+            u = [a * vx + b * vy + c * vz, d * vx + e * vy + f * vz, g * vx + h * vy + i * vz,
+                 a * wx + b * wy + c * wz, d * wx + e * wy + f * wz, g * wx + h * wy + i * wz]
+        return np.array(u), status
 
 
 class PolicyController:
