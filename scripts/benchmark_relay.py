@@ -121,9 +121,10 @@ class Sender:
     def wait_ready(self):
         wait_until(lambda: self.start.service_is_ready() and self.stop.service_is_ready(),
                    'the relay\'s services')
-        # Two subscribers of the input: the relay and the receiver.
+        # Two subscribers of the input (the relay and the receiver), two of the poses (the
+        # relay's hold and its bag).
         wait_until(lambda: self.twist_pub.get_subscription_count() >= 2
-                   and self.pose_pub.get_subscription_count() >= 1, 'the relay\'s subscriptions')
+                   and self.pose_pub.get_subscription_count() >= 2, 'the relay\'s subscriptions')
 
     def call(self, client, timeout_s=PROCESS_TIMEOUT_S):
         from std_srvs.srv import Trigger

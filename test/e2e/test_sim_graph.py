@@ -119,10 +119,10 @@ def test_teacher_demonstrations_reach_the_goal_without_contact(node_processes, t
     assert not touching, touching[:3]
     assert scenario.in_goal(poses[-1, :2])
     # The relay holds the plane by proportional feedback against the driver's damping, which
-    # couples the planar command into vz: a few mm at full speed at the far edge of the plane,
-    # more when the poses reach the relay late (4 times faster than real time on a busy
-    # machine), and well clear of the table (the stylus ends 2 cm above it).
-    assert np.abs(poses[:, 2] - scenario.height).max() < 0.01
+    # couples the planar command into vz: a few mm at full speed at the far edge of the plane.
+    # A relay that held poses back (a deep queue, 4 times faster than real time on a busy
+    # machine) acted on old ones: 6-9 mm, and now and then the stylus on the table.
+    assert np.abs(poses[:, 2] - scenario.height).max() < 0.006
     # The relay recorded the demonstrations whose start press it heard: the teacher starts at
     # once, so the first press may come before the two have found each other (the demo waits for
     # that; here the second demonstration is recorded at least).  The stop press reaches the

@@ -64,7 +64,8 @@ class Probe:
     def wait_ready(self, timeout=30.0):
         self.graph.wait_for(
             lambda: all(c.service_is_ready() for c in self.clients.values())
-            and self.twist.get_subscription_count() > 0 and self.pose.get_subscription_count() > 0
+            # two pose subscriptions: the hold's (the latest pose) and the bag's
+            and self.twist.get_subscription_count() > 0 and self.pose.get_subscription_count() > 1
             and self.joy.get_subscription_count() > 0 and self.node.count_publishers(
                 COMMAND_TOPIC) > 0, timeout, 'the relay to be discovered')
 

@@ -32,14 +32,14 @@ NODE_NAME = 'teleop_relay'
 WARN_THROTTLE_S = 5.0
 # The writer closes a bag in milliseconds; this only bounds a service call on a dead disk.
 CLOSE_TIMEOUT_S = 30.0
-# Commands reliable depth 1, like the FRI driver's subscription.  The input reliable and 1 s deep
-# at 1 kHz, so that a relay held up by a busy machine catches up instead of losing commands from
-# the bag; poses a best-effort sensor stream, 1 s deep for the same reason.
+# Commands reliable depth 1, like the FRI driver's subscription.  The input and the bag's poses 1 s
+# deep, so that a relay held up by a busy machine catches up instead of losing them from the bag;
+# the hold takes the latest pose only (a subscription of its own), never a backlog worked through.
 COMMAND_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 INPUT_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 POSE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
-#: GIL switch interval of the relay process (Python's default is 5 ms): when the writer thread
-#: holds the GIL, a new input waits at most this long for the relay's thread.
+FEEDBACK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+#: GIL switch interval (Python's default 5 ms): the longest a new input waits for the writer.
 SWITCH_INTERVAL_S = 0.0005
 PARAMETERS = {**RELAY_PARAMETERS, **SENDER_PARAMETERS}
 
@@ -63,8 +63,9 @@ class TeleopRelay(Node):
         refuse_bad_updates(self, {'command_owner': self._relay.hand_over})
         self._input = InputThread(self, Twist, SPACENAV_TWIST_TOPIC, self._on_twist, INPUT_QOS,
                                   name='relay-input')
-        self.create_subscription(PoseStamped, POSE_TOPIC, self._on_pose, POSE_QOS,
-                                 callback_group=relay_group)
+        for feedback, profile in ((True, FEEDBACK_QOS), (False, POSE_QOS)):
+            self.create_subscription(PoseStamped, POSE_TOPIC, self._pose_callback(feedback),
+                                     profile, callback_group=relay_group)
         self.create_subscription(Joy, SPACENAV_JOY_TOPIC, self._on_joy, 10,
                                  callback_group=relay_group)
         self.create_timer(period, self._on_timer, callback_group=relay_group)
@@ -83,9 +84,7 @@ class TeleopRelay(Node):
     def session(self):
         return self._relay.session
 
-    @property
-    def stats(self):   # counters for tests and the benchmark (Relay.stats)
-        return self._relay.stats
+    stats = property(lambda self: self._relay.stats)   # counters (Relay.stats) for the tests
 
     def _warn(self, topic, problem):
         if problem is not None:
@@ -101,9 +100,10 @@ class TeleopRelay(Node):
         if self._relay.status in ZERO_REASONS:
             self._warn(POSE_TOPIC, f'{ZERO_REASONS[self._relay.status]}: sending zero')
 
-    def _on_pose(self, msg):
-        self._warn(POSE_TOPIC, self._relay.pose(convert.pose_to_array(msg), msg.header.frame_id,
-                                                lambda: serialize_message(msg)))
+    def _pose_callback(self, feedback):   # the hold's latest pose, or every pose for the bag
+        return lambda msg: self._warn(POSE_TOPIC, self._relay.pose(
+            convert.pose_to_array(msg), msg.header.frame_id, lambda: serialize_message(msg),
+            feedback=feedback, record=not feedback))
 
     def _on_joy(self, msg):
         done = self._relay.buttons(msg.buttons)

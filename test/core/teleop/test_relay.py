@@ -91,6 +91,33 @@ def test_commands_and_poses_are_recorded_only_during_a_demonstration(tmp_path):
     assert bag_reader.find_bags([tmp_path / 's'])
 
 
+def test_the_hold_and_the_bag_can_take_a_pose_each_on_its_own(tmp_path):
+    # The node takes the hold's poses (the latest only) and the bag's (every one) through two
+    # subscriptions: a pose for the bag must not move the hold, one for the hold is not recorded.
+    relay, clock, sent, session = make_relay(tmp_path)
+    cdr = []
+    low = [0.5, 0.0, 0.29, 0.0, 1.0, 0.0, 0.0]         # 1 cm below the plane
+    try:
+        session.start()
+        assert relay.pose(low, 'lbr_link_0', lambda: cdr.append(1), record=False) is None
+        assert not cdr and session.counts()[1] == 0
+        assert relay.pose(POSE, 'lbr_link_0', lambda: cdr.append(1) or b'',
+                          feedback=False) is None
+        assert cdr == [1] and session.counts()[1] == 1
+        relay.input([0.0, 0.0, 0, 0, 0, 0])
+        np.testing.assert_allclose(sent[-1], [0, 0, 0.05, 0, 0, 0], atol=1e-12)   # from low
+        # A bad pose for the bag is neither recorded nor held against the feedback.
+        assert 'not recording' in relay.pose([np.nan] * 7, 'lbr_link_0', lambda: cdr.append(2),
+                                             feedback=False)
+        assert 'not recording' in relay.pose(POSE, 'world', lambda: cdr.append(2),
+                                             feedback=False)
+        assert cdr == [1] and relay.stats['bad_poses'] == 0
+        relay.input([0.0, 0.0, 0, 0, 0, 0])
+        assert relay.status == 'ok'
+    finally:
+        session.close()
+
+
 def test_while_another_source_drives_the_relay_sends_and_records_nothing(tmp_path):
     relay, clock, sent, session = make_relay(tmp_path)
     try:

@@ -133,6 +133,15 @@ class Watchdog:
         return 0 <= age <= self._timeout_ns
 
 
+def check_pose(pose7):
+    """The position (3,) and rotation matrix (3, 3) of a pose ``x y z qx qy qz qw``; raises
+    :class:`DataError` for values that are not 7 finite numbers of a valid quaternion."""
+    p = np.asarray(pose7, dtype=np.float64).reshape(-1)
+    if p.shape != (7,) or not np.isfinite(p).all():
+        raise DataError(f'pose: expected 7 finite numbers, got {p.tolist()!r}')
+    return p[:3], iiwa7.quaternion_to_matrix(p[3:])
+
+
 def rotate_twist(twist6, rotation):
     """``(R v, R w)`` of a twist ``(v, w)`` (6,) for a rotation matrix ``R`` (3, 3)."""
     v = np.asarray(twist6, dtype=np.float64)
@@ -210,23 +219,20 @@ class TaskCommand:
         :class:`DataError` for values that are not 7 finite numbers, and then forgets the pose
         before (the next command is zero).
         """
-        p = np.asarray(pose7, dtype=np.float64).reshape(-1)
         try:
-            if p.shape != (7,) or not np.isfinite(p).all():
-                raise DataError(f'pose: expected 7 finite numbers, got {p.tolist()!r}')
-            rotation = iiwa7.quaternion_to_matrix(p[3:])
+            position, rotation = check_pose(pose7)
         except DataError:
             self.forget()
             raise
         unset = np.isnan(self.target)
-        self.target[unset] = p[:3][unset]
+        self.target[unset] = position[unset]
         hold = np.zeros(6)
         held = self._held_linear
-        hold[held] = self.hold_gain * (self.target[held] - p[held])
+        hold[held] = self.hold_gain * (self.target[held] - position[held])
         if len(self._held_angular):
             error = iiwa7.orientation_error(rotation, self.orientation)
             hold[3 + self._held_angular] = self.hold_gain * error[self._held_angular]
-        self._position, self._rotation = p[:3], rotation
+        self._position, self._rotation = position, rotation
         self._rows, self._hold = rotation.tolist(), hold.tolist()
         self.watchdog.feed(t_ns)
 

@@ -22,7 +22,7 @@ import numpy as np
 from umanip_ros.core.data.schema import (
     COMMAND_TOPIC, DEFAULT_ACTION, DEFAULT_STORAGE, POSE_FRAME, POSE_TOPIC, SPACENAV_TWIST_TOPIC)
 from umanip_ros.core.errors import ConfigError, DataError
-from umanip_ros.core.robot.control import sender_options, TaskCommand, ZERO_TWIST
+from umanip_ros.core.robot.control import check_pose, sender_options, TaskCommand, ZERO_TWIST
 from umanip_ros.core.teleop.recording import RecordingSession
 from umanip_ros.core.teleop.shaping import CommandHold, CommandShaper
 from umanip_ros.core.teleop.spacenav import ButtonGestures
@@ -148,24 +148,31 @@ class Relay:
                 self.stats['published'] += 1
             self.owner = owner
 
-    def pose(self, pose7, frame_id, cdr):
+    def pose(self, pose7, frame_id, cdr, feedback=True, record=True):
         """A pose (``x y z qx qy qz qw`` in ``frame_id``; ``cdr()`` gives the message's bytes).
 
-        The sender's feedback takes it; it is recorded while a demonstration is.  Returns why it
-        was refused, or None.
+        With ``feedback`` the sender's feedback takes it; with ``record`` it is recorded while a
+        demonstration is.  The node feeds back the latest pose only and records every pose,
+        through two subscriptions.  Returns why it was refused, or None; a pose refused for the
+        feedback stops it (zero until a good one comes) and is counted.
         """
         with self._lock:
             t_ns = self._clock()
             try:
                 if frame_id != POSE_FRAME:
                     raise DataError(f'frame_id {frame_id!r}; expected {POSE_FRAME!r}')
-                self.sender.pose(t_ns, pose7)
+                if feedback:
+                    self.sender.pose(t_ns, pose7)
+                else:
+                    check_pose(pose7)
             except DataError as err:
+                if not feedback:
+                    return f'not recording a pose ({err})'
                 self.stats['bad_poses'] += 1
                 self.sender.forget()
                 return (f'ignoring a pose ({err}); sending zero until a good one comes '
                         f'({self.stats["bad_poses"]} so far)')
-            if self.session.recording is not None:
+            if record and self.session.recording is not None:
                 self.stats['poses'] += 1
                 self.session.record_pose(t_ns, cdr())
             return None
