@@ -151,21 +151,26 @@ def test_enable_stops_and_starts_the_commands(policy_graph):
     assert probe.received(t_off + 5e7) == []     # and nothing follows
 
 
-@pytest.mark.parametrize('case', ['missing', 'empty', 'corrupt'])
+@pytest.mark.parametrize('case', ['missing', 'empty', 'corrupt', 'nested'])
 def test_a_missing_or_bad_model_exits_with_code_1(node_processes, tmp_path, case):
     if case == 'missing':
         path, needle = tmp_path / 'nowhere', 'no such policy directory'
     elif case == 'empty':
         path, needle = '', 'model_path'
     else:
-        path = tmp_path / 'corrupt'
+        path = tmp_path / case
         path.mkdir()
-        (path / 'config.json').write_text(json.dumps({'format_version': 1, 'kind': 'bc'}))
-        needle = 'hyperparameters'
+        if case == 'corrupt':
+            text, needle = json.dumps({'format_version': 1, 'kind': 'bc'}), 'hyperparameters'
+        else:
+            # Deeper than Python's recursion limit: the JSON parser itself gives up.
+            text, needle = '[' * 100_000 + ']' * 100_000, 'nested too deeply'
+        (path / 'config.json').write_text(text)
     proc = node_processes('umanip_ros.nodes.policy', {'model_path': str(path) or "''"})
     assert proc.wait(timeout=60) == 1
     log = proc.read_log()
     assert 'cannot start' in log and needle in log, log
+    assert 'Traceback' not in log, log
 
 
 class _Towards:

@@ -5,7 +5,8 @@
 inside an input or holds one.  :func:`inside_root` and :func:`refuse_outside` are the curator
 node's sandbox: a path given by a remote caller, and every file a job opens or writes for it, is
 resolved (symlinks too) and refused when it leaves ``root``; :func:`new_folder` names a job's own
-output folder.
+output folder.  :func:`read_json` reads a JSON file that may come from anyone (a saved policy):
+bounded in size and depth, every failure one :class:`ConfigError`.
 """
 
 import json
@@ -92,3 +93,36 @@ def write_json(path, data):
     tmp.write_text(json.dumps(data, indent=2) + '\n')
     tmp.replace(path)
     return path
+
+
+def read_json(path, max_bytes):
+    """The JSON value in the file ``path``, which may be hostile; at most ``max_bytes`` are read.
+
+    Raises
+    ------
+    FileNotFoundError
+        There is no such file (the caller says what it expected there).
+    ConfigError
+        It is not a regular file, is larger than ``max_bytes``, is not UTF-8 JSON, or is nested
+        too deeply for the parser (Python's recursion limit); the message names the file.
+    """
+    path = Path(path)
+    try:
+        if not path.is_file() and path.exists():
+            raise ConfigError(f'{path}: not a regular file')
+        with open(path, 'rb') as f:
+            data = f.read(max_bytes + 1)
+    except FileNotFoundError:
+        raise
+    except OSError as err:
+        raise ConfigError(f'{path}: cannot read it: {err}') from err
+    if len(data) > max_bytes:
+        raise ConfigError(f'{path}: larger than {max_bytes} bytes; refused')
+    try:
+        return json.loads(data.decode('utf-8'))
+    # A JSONDecodeError is a ValueError, and so is an integer of more digits than Python
+    # converts (4300 by default).
+    except (UnicodeDecodeError, ValueError) as err:
+        raise ConfigError(f'{path}: cannot read it as JSON: {err}') from err
+    except RecursionError as err:
+        raise ConfigError(f'{path}: cannot read it as JSON: nested too deeply') from err

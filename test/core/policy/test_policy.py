@@ -5,6 +5,7 @@ import json
 import os
 import subprocess
 import sys
+import threading
 
 import numpy as np
 import pytest
@@ -242,6 +243,17 @@ def _corrupt(case, path):
         cfg.write_bytes(b'\xff\xfe\x00\x01')
     elif case == 'config not an object':
         cfg.write_text('[1, 2]')
+    elif case == 'config nested deeply':
+        cfg.write_text('[' * 100_000 + ']' * 100_000)
+    elif case == 'config huge integer':
+        cfg.write_text('1' * 5000)
+    elif case == 'config too large':
+        # Valid JSON: today's config followed by 1 MiB of white space.
+        cfg.write_text(cfg.read_text() + ' ' * (1 << 20))
+    elif case == 'kind a list':
+        _edit_config(path, lambda c: c.update(kind=['bc']))
+    elif case == 'names a number':
+        _edit_config(path, lambda c: c.update(action_names=2))
     elif case == 'unknown kind':
         _edit_config(path, lambda c: c.update(kind='gpt'))
     elif case == 'newer format':
@@ -272,6 +284,14 @@ def _corrupt(case, path):
         weights.write_bytes(weights.read_bytes()[:-16])
     elif case == 'weights empty':
         weights.write_bytes(b'')
+    elif case == 'weights header too large':
+        # A valid file whose header carries 2 MiB of metadata (the library reads up to 100 MB).
+        data = weights.read_bytes()
+        n = int.from_bytes(data[:8], 'little')
+        header = json.loads(data[8:8 + n])
+        header['__metadata__']['padding'] = 'x' * (2 << 20)
+        header = json.dumps(header).encode()
+        weights.write_bytes(len(header).to_bytes(8, 'little') + header + data[8 + n:])
     elif case == 'weights a directory':
         weights.unlink()
         weights.mkdir()
@@ -281,7 +301,10 @@ def _corrupt(case, path):
 
 LOAD_CASES = {
     'no config': 'missing', 'config not json': 'JSON', 'config binary': 'JSON',
-    'config not an object': 'JSON object', 'unknown kind': 'unknown kind',
+    'config not an object': 'JSON object', 'config nested deeply': 'nested too deeply',
+    'config huge integer': 'JSON', 'config too large': 'larger than',
+    'kind a list': 'unknown kind', 'names a number': 'action_names',
+    'weights header too large': 'header', 'unknown kind': 'unknown kind',
     'newer format': 'format_version', 'missing hyperparameter': 'hyperparameters',
     'bad hyperparameter': 'hidden', 'bad normaliser': 'state_normalizer',
     'zero scale': 'action_normalizer', 'names mismatch': 'state_names',
@@ -300,6 +323,26 @@ def test_every_bad_policy_directory_raises_config_error(saved_tiny, tmp_path, ki
     with pytest.raises(ConfigError, match=LOAD_CASES[case]) as info:
         load_policy(path)
     assert str(path) in str(info.value)
+
+
+def test_a_fifo_for_config_is_refused_without_waiting_for_a_writer(saved_tiny, tmp_path):
+    path = copy_policy(saved_tiny['bc'], tmp_path / 'policy')
+    (path / 'config.json').unlink()
+    os.mkfifo(path / 'config.json')
+    raised = []
+
+    def load():
+        with pytest.raises(ConfigError, match='not a regular file') as info:
+            load_policy(path)
+        raised.append(info.value)
+
+    loader = threading.Thread(target=load, daemon=True)
+    loader.start()
+    loader.join(timeout=30)
+    if loader.is_alive():
+        # Opening a FIFO blocks until a writer comes: be that writer, so the thread ends.
+        os.close(os.open(path / 'config.json', os.O_WRONLY))
+    assert raised, 'load_policy waited on the FIFO'
 
 
 def test_missing_directory_raises_config_error(tmp_path):

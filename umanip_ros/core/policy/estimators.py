@@ -420,7 +420,8 @@ class MDNPolicy(_Policy):
 def check_names(names, n, what):
     if names is None:
         return None
-    if isinstance(names, str) or not all(isinstance(s, str) for s in names):
+    sequence = isinstance(names, (list, tuple, np.ndarray))
+    if not sequence or not all(isinstance(s, str) for s in names):
         raise DataError(f'{what} must be a sequence of strings, got {names!r}')
     names = tuple(names)
     if len(names) != n:

@@ -9,11 +9,12 @@ import json
 import os
 
 import numpy as np
-from safetensors import SafetensorError
-from safetensors.numpy import load_file, save_file
+from safetensors import safe_open, SafetensorError
+from safetensors.numpy import save_file
 
 from umanip_ros.core import checks
 from umanip_ros.core.errors import ConfigError, DataError
+from umanip_ros.core.files import read_json
 from umanip_ros.core.policy.estimators import BCPolicy, check_names, MDNPolicy
 from umanip_ros.core.policy.normalize import Normalizer
 
@@ -23,6 +24,12 @@ FORMAT_VERSION = 2
 READ_VERSIONS = (1, 2)
 CONFIG_FILE = 'config.json'
 WEIGHTS_FILE = 'weights.safetensors'
+#: Largest ``config.json`` read, bytes.  A saved policy's is a few kB (its normalisers hold a few
+#: numbers per state and action dimension); anything far larger is not one.
+MAX_CONFIG_BYTES = 1 << 20
+#: Largest safetensors header read, bytes (the library itself allows 100 MB).  It lists one
+#: entry of about 100 bytes per tensor, and a policy has two per layer.
+MAX_HEADER_BYTES = 1 << 20
 
 
 def policy_config(policy):
@@ -91,33 +98,46 @@ def load_policy(path):
         raise ConfigError(f'{path}: no such policy directory (expected a directory with '
                           f'{CONFIG_FILE} and {WEIGHTS_FILE})')
     try:
-        with open(config_path, encoding='utf-8') as f:
-            config = json.load(f)
+        config = read_json(config_path, MAX_CONFIG_BYTES)
     except FileNotFoundError as e:
         raise ConfigError(f'{config_path}: missing, not a saved policy directory') from e
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise ConfigError(f'{config_path}: cannot read it as JSON: {e}') from e
     policy = _policy_from_config(config, config_path)
+    policy._set_weights(_read_weights(weights_path, policy._weight_shapes(), config_path))
+    return policy
 
+
+def _read_weights(weights_path, expected, config_path):
+    """The tensors of ``weights_path``, checked against ``expected`` ({name: shape}) before any
+    is read: the header's size first, then the names and shapes it lists."""
     try:
-        weights = load_file(weights_path)
+        with open(weights_path, 'rb') as f:
+            head = f.read(8)
     except FileNotFoundError as e:
         raise ConfigError(f'{weights_path}: missing') from e
+    except OSError as e:
+        raise ConfigError(f'{weights_path}: not a readable safetensors file: {e}') from e
+    # The format: an unsigned 64-bit little-endian header length, then the JSON header.
+    if len(head) == 8 and int.from_bytes(head, 'little') > MAX_HEADER_BYTES:
+        raise ConfigError(f'{weights_path}: not the weights of a policy: its header claims '
+                          f'{int.from_bytes(head, "little")} bytes, more than '
+                          f'{MAX_HEADER_BYTES}')
+    try:
+        with safe_open(weights_path, framework='np') as f:
+            shapes = {name: tuple(f.get_slice(name).get_shape()) for name in f.keys()}
+            if set(shapes) != set(expected):
+                raise ConfigError(f'{weights_path}: tensors {sorted(shapes)} do not match the '
+                                  f'network in {config_path}, which needs {sorted(expected)}')
+            for name, shape in expected.items():
+                if shapes[name] != shape:
+                    raise ConfigError(f'{weights_path}: tensor {name!r} has shape '
+                                      f'{shapes[name]}, but {config_path} needs {shape}')
+            weights = {name: f.get_tensor(name) for name in expected}
     except (OSError, SafetensorError) as e:
         raise ConfigError(f'{weights_path}: not a readable safetensors file: {e}') from e
-    expected = policy._weight_shapes()
-    if set(weights) != set(expected):
-        raise ConfigError(f'{weights_path}: tensors {sorted(weights)} do not match the network '
-                          f'in {config_path}, which needs {sorted(expected)}')
-    for name, shape in expected.items():
-        w = weights[name]
-        if w.shape != shape:
-            raise ConfigError(f'{weights_path}: tensor {name!r} has shape {w.shape}, but '
-                              f'{config_path} needs {shape}')
+    for name, w in weights.items():
         if not np.issubdtype(w.dtype, np.floating) or not np.all(np.isfinite(w)):
             raise ConfigError(f'{weights_path}: tensor {name!r} must hold finite floats')
-    policy._set_weights(weights)
-    return policy
+    return weights
 
 
 def _policy_from_config(config, config_path):
@@ -133,7 +153,7 @@ def _policy_from_config(config, config_path):
                   f'{list(READ_VERSIONS)}')
     kind = config.get('kind')
     kinds = {cls.kind: cls for cls in (BCPolicy, MDNPolicy)}
-    if kind not in kinds:
+    if not isinstance(kind, str) or kind not in kinds:
         raise bad(f'unknown kind {kind!r}, expected one of {sorted(kinds)}')
     cls = kinds[kind]
     params = config.get('hyperparameters')
