@@ -3,8 +3,9 @@
 One scenario, three demonstrations recorded through the relay, the curator's service, three
 policies driven by the policy node for two trials each.  Checks what the demo promises: a line
 per demonstration and per trial, the table, ``results.json`` of the documented shape whose
-counts add up, the bags, the curation report's plots and the trials' plot.  Also, fast: the
-demo's parameter quoting for child processes and its DDS environment.
+counts add up, the bags, the curation report's plots and the trials' plot, and no traceback
+anywhere (the console, the node logs).  Also, fast: the demo's parameter quoting for child
+processes and its DDS environment.
 """
 
 import json
@@ -61,6 +62,12 @@ def test_shortened_demo(tmp_path, mode):
     text = proc.stdout
     assert proc.returncode == 0, text[-4000:]
     print(text[-2500:])
+    # A clean run prints no traceback: not on the console (the demo, the curator), not in the
+    # log of any node (a node process that did not stop cleanly).
+    for where, output in [('the output', text)] + sorted(
+            (str(log), log.read_text(errors='replace')) for log in out.rglob('*.log')):
+        assert 'Traceback' not in output, \
+            f'a traceback in {where}:\n{output[output.index("Traceback"):][:3000]}'
 
     # Progress: a line per demonstration and per trial, the training ETA, the table.
     for i in range(1, DEMOS + 1):

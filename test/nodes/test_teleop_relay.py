@@ -389,3 +389,29 @@ def test_a_stop_by_signal_keeps_every_completed_demonstration(ros_graph, node_pr
     assert dataset.n_episodes == len(bag_reader.find_bags(session))
     for bag in bag_reader.find_bags(session)[:2]:
         assert len(bag_reader.read_bag(bag).poses) == 15
+
+
+def test_ctrl_c_pressed_again_while_closing_still_exits_0_with_the_bag_closed(
+        ros_graph, node_processes, tmp_path):
+    out = tmp_path / 'demos'
+    proc = node_processes(RELAY, {'output_dir': str(out), 'session': 'impatient'})
+    graph = ros_graph()
+    probe = Probe(graph)
+    probe.wait_ready(timeout=60.0)
+    _record_demo(probe)
+    partial = out / RECORDING_DIR / 'impatient' / 'demo_000'
+    graph.wait_for(lambda: any(partial.glob('*.mcap')), 10.0, 'the bag to be open')
+    time.sleep(0.2)  # the demonstration's messages reach the relay
+    # Ctrl-C, then Ctrl-C again and again every 10 ms until the relay is gone: some land
+    # while it closes the bag, some after.
+    proc.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + 30.0
+    while proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+        proc.send_signal(signal.SIGINT)
+    code = proc.wait(timeout=5)
+    log = proc.read_log()
+    assert code == 0, log
+    assert 'Traceback' not in log, log
+    assert [b.name for b in bag_reader.find_bags(out / 'impatient')] == ['demo_000']
+    assert len(bag_reader.read_bag(out / 'impatient' / 'demo_000').poses) == 15

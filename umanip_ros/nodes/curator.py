@@ -131,18 +131,13 @@ class Curator(Node):
         return response
 
 
-def _spin_threads(node):
+def _executor(node):
     # One thread waits in the service for a job; the others answer meanwhile.
-    executor = MultiThreadedExecutor(num_threads=4)
-    executor.add_node(node)
-    try:
-        executor.spin()
-    finally:
-        executor.shutdown()
+    return MultiThreadedExecutor(num_threads=4)
 
 
 def main(args=None):
-    return run_node(Curator, NODE_NAME, args, spin=_spin_threads)
+    return run_node(Curator, NODE_NAME, args, executor=_executor)
 
 
 if __name__ == '__main__':

@@ -13,7 +13,6 @@ import sys
 import threading
 import time
 
-import rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -131,12 +130,8 @@ class BagReplayer(Node):
         super().destroy_node()
 
 
-def _until_done(node):
-    rclpy.spin_until_future_complete(node, node.done)
-
-
 def main(args=None):
-    return run_node(BagReplayer, NODE_NAME, args, spin=_until_done)
+    return run_node(BagReplayer, NODE_NAME, args, done=lambda node: node.done)
 
 
 if __name__ == '__main__':

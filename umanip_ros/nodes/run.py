@@ -1,8 +1,10 @@
 """What every node shares: its ``main()`` life cycle and how it declares its parameters.
 
-:func:`run_node` is the Jazzy life cycle of ros2/demos: ``rclpy.init``, build the node (a bad
-configuration logs one fatal line naming the parameter and exits with status 1), spin until
-Ctrl-C or an external shutdown, then destroy the node and shut down cleanly.
+:func:`run_node` is the Jazzy life cycle of ros2/demos with a shutdown in order: ``rclpy.init``,
+build the node (a bad configuration logs one fatal line naming the parameter and exits with
+status 1), spin until Ctrl-C, SIGTERM, an external shutdown or the node is done, then stop
+spinning, shut the executor down, destroy the node and shut the context down, one after the
+other (:mod:`umanip_ros.nodes.shutdown` says why rclpy's signal handlers are not used).
 :func:`declare_parameters` declares a node's parameters from one table of defaults and
 descriptions, all together at the top of its ``__init__`` (:func:`defaults` lists them for the
 ``config/<node>.yaml`` tests); :func:`refuse_bad_updates` checks the writable ones when they are
@@ -13,12 +15,14 @@ set; :func:`core_logger` hands the node's logger to the core's ``log(level, line
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 import rclpy
 from rclpy.exceptions import ParameterException
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import SingleThreadedExecutor
+import rclpy.logging
 from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
 
 from umanip_ros.core.errors import ConfigError, UmanipError
 from umanip_ros.core.robot import control
+from umanip_ros.nodes.shutdown import StopRequest
 
 #: The parameters of a node that sends commands to the driver: the core's, and ``plane_z``.
 SENDER_PARAMETERS = {**control.SENDER_PARAMETERS, 'plane_z': (
@@ -26,30 +30,35 @@ SENDER_PARAMETERS = {**control.SENDER_PARAMETERS, 'plane_z': (
                            "first pose's")}
 
 
-def run_node(node_class, node_name, args=None, spin=None):
-    """Run ``node_class()`` until shutdown; returns the process exit status.
+def run_node(node_class, node_name, args=None, executor=None, done=None):
+    """Run ``node_class()`` until it is stopped; returns the process exit status.
 
-    ``spin(node)`` replaces ``rclpy.spin`` (a node that needs its own executor, or one that ends
-    by itself).
+    ``executor(node)`` makes the executor that spins the node (default single-threaded);
+    ``done(node)``, an rclpy ``Future``, ends the run once it completes (a node that ends by
+    itself).  Call it from the main thread, as the last thing the process does: it handles SIGINT
+    and SIGTERM (:class:`StopRequest`), and ignores them once the node is shut down.
     """
-    rclpy.init(args=args)
+    stop = StopRequest(node_name)
     try:
-        node = node_class()
-    except (UmanipError, ParameterException) as err:
-        rclpy.logging.get_logger(node_name).fatal(f'cannot start: {err}')
-        rclpy.try_shutdown()
-        return 1
-    try:
-        (spin or rclpy.spin)(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except _rclpy.RCLError:
-        # A signal shut the context down while a callback was publishing: the run is over.
-        if node.context.ok():
-            raise
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            node = node_class()
+        except (UmanipError, ParameterException) as err:
+            rclpy.logging.get_logger(node_name).fatal(f'cannot start: {err}')
+            rclpy.try_shutdown()
+            return 1
+        spinner = executor(node) if executor is not None else SingleThreadedExecutor()
+        try:
+            spinner.add_node(node)
+            error = stop.spin(spinner, done(node) if done is not None else None)
+        finally:
+            spinner.shutdown()
+            node.destroy_node()
+            rclpy.try_shutdown()
     finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+        stop.ignore_signals()
+    if error is not None:
+        raise error     # a callback failed: its traceback, after a clean shutdown
     return 0
 
 

@@ -8,9 +8,9 @@ The logic is :class:`umanip_ros.core.teleop.relay.Relay`'s; the input has a thre
 import gc
 import sys
 
-import rclpy
 from geometry_msgs.msg import PoseStamped, Twist
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
@@ -134,16 +134,16 @@ class TeleopRelay(Node):
         super().destroy_node()
 
 
-def _spin(node):
+def _executor(node):
     # Everything built so far (modules, the node) lives for the whole run: frozen, a full
     # garbage collection no longer walks it, which would stall the relay now and then.
     gc.freeze()
-    rclpy.spin(node)
+    return SingleThreadedExecutor()
 
 
 def main(args=None):
     sys.setswitchinterval(SWITCH_INTERVAL_S)
-    return run_node(TeleopRelay, NODE_NAME, args, spin=_spin)
+    return run_node(TeleopRelay, NODE_NAME, args, executor=_executor)
 
 
 if __name__ == '__main__':

@@ -1,0 +1,83 @@
+"""``run_node``, the life cycle of every node process: how it stops, in what order, and how not.
+
+A small node of the test's own runs under ``run_node`` in a process of its own; it publishes
+from a 1 kHz timer (an executor always busy, as the simulator's is) and reports, as it is
+destroyed, whether its context is still valid, then publishes once more.  Stopped by SIGINT or
+SIGTERM it must exit 0 with no traceback, destroyed before its context is shut down: rclpy's own
+signal handlers shut the context down under the spinning executor and the live node.
+"""
+
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+NODE = '''
+import sys
+
+from rclpy.node import Node
+from std_msgs.msg import String
+
+from umanip_ros.nodes.run import run_node
+
+
+class Busy(Node):
+    def __init__(self):
+        super().__init__('run_node_probe')
+        self.pub = self.create_publisher(String, 'run_node_probe', 10)
+        self.create_timer(0.001, self._tick)
+        self.get_logger().info('up')
+
+    def _tick(self):
+        if FAIL:
+            raise RuntimeError('a callback failed')
+        self.pub.publish(String(data='tick'))
+
+    def destroy_node(self):
+        print(f'destroyed; context ok: {self.context.ok()}', flush=True)
+        self.pub.publish(String(data='a last word'))
+        super().destroy_node()
+
+
+sys.exit(run_node(Busy, 'run_node_probe'))
+'''
+
+
+def _start(fail=False):
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        p for p in (str(REPO), os.environ.get('PYTHONPATH')) if p))
+    return subprocess.Popen([sys.executable, '-c', f'FAIL = {fail}\n' + NODE], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_a_stop_signal_stops_spinning_then_destroys_then_shuts_down(sig):
+    proc = _start()
+    try:
+        first = proc.stdout.readline()
+        assert 'up' in first, first + proc.communicate(timeout=30)[0]
+        time.sleep(0.3)
+        proc.send_signal(sig)
+        out = first + proc.communicate(timeout=30)[0]
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, out
+    assert 'destroyed; context ok: True' in out, out
+    assert 'Traceback' not in out, out
+
+
+def test_a_failing_callback_still_shows_its_traceback_and_exits_1():
+    proc = _start(fail=True)
+    try:
+        out = proc.communicate(timeout=60)[0]
+    finally:
+        proc.kill()
+    assert proc.returncode == 1, out
+    assert 'RuntimeError: a callback failed' in out, out
+    # The node and the context were shut down in order before the error was raised.
+    assert 'destroyed; context ok: True' in out, out
