@@ -1,9 +1,11 @@
 """``curator`` over real DDS: ``~/resolve_conflicts`` end to end on bags, busy, bad input."""
 
+import gc
 import hashlib
 import json
 import shutil
 import threading
+import weakref
 
 import pytest
 import yaml
@@ -12,6 +14,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from umanip_ros.core import paths
+from umanip_ros.core.curation import plots
 from umanip_ros.core.curation.params import CurationParams
 from umanip_ros.core.errors import ConfigError
 from umanip_ros.core.evaluation.experiment import write_demonstration_bags
@@ -165,3 +168,33 @@ def test_bad_input_fails_with_the_reason_and_the_node_stays_up(curator, data_roo
     assert node.curating is None
     assert not call(timeout=60.0).success
     assert not any((data_root / 'curated').glob('nope*'))
+
+
+def test_a_job_keeps_no_figure_once_answered(ros_graph, data_root):
+    # What a long-running curator kept per call: closed matplotlib figures, reference cycles
+    # that hold their pixel buffers.  A figure that lived through a job is in the collector's
+    # oldest generation, which Python collects only now and then.
+    figures = []
+
+    def curate(paths, out, params, progress=None, log=None, root=None):
+        plt = plots.pyplot()
+        fig, ax = plt.subplots()
+        ax.plot([0.0, 1.0], [0.0, 1.0])
+        out.mkdir(parents=True)
+        fig.savefig(out / 'figure.png')
+        plt.close(fig)
+        figures.append(weakref.ref(fig))
+        gc.collect()    # as after a job's many allocations: the figure is old now
+        return {'counts': {'samples': 1, 'demonstrations': 1, 'removed': 0, 'kept': 1,
+                           'conflict_clusters': 0, 'resolved': 0},
+                'unresolved': [], 'tau': 0.0, 'clusters': [], 'removed_per_demonstration': [],
+                'outputs': {'policy': str(out / 'policy')}, 'durations': {}}
+
+    graph = ros_graph()
+    graph.add(Curator(curate=curate, context=graph.context, parameter_overrides=[
+        Parameter('data_root', value=str(data_root)), Parameter('bag_path', value='session_1')]))
+    client = graph.probe('probe').create_client(Trigger, '/curator/resolve_conflicts')
+    for _ in range(3):
+        response = graph.call(client, Trigger.Request(), 'curator', timeout=30.0)
+        assert response.success, response.message
+        assert figures[-1]() is None, 'the job\'s figure is still in memory'

@@ -13,6 +13,7 @@ node keeps answering meanwhile; a call while a job runs gets ``busy ...`` at onc
 job reads or writes is resolved and refused outside ``data_root``.  Details: ``docs/nodes_io.md``.
 """
 
+import gc
 import json
 import os
 from pathlib import Path
@@ -111,6 +112,9 @@ class Curator(Node):
         finally:
             with self._lock:
                 self._job = None
+            # A job leaves reference cycles (every matplotlib figure is one, with its pixel
+            # buffer); free them now, not when the collector next gets to its oldest generation.
+            gc.collect()
         self.progress.finish(error)
         return self._answer(response, summary, error)
 

@@ -12,6 +12,8 @@ set; :func:`core_logger` hands the node's logger to the core's ``log(level, line
 :data:`SENDER_PARAMETERS` are those of every node that commands the driver.
 """
 
+import gc
+
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 import rclpy
 from rclpy.exceptions import ParameterException
@@ -48,6 +50,10 @@ def run_node(node_class, node_name, args=None, executor=None, done=None):
             rclpy.try_shutdown()
             return 1
         spinner = executor(node) if executor is not None else SingleThreadedExecutor()
+        # What start-up built (modules, the node) lives for the whole run: frozen, the garbage
+        # collector no longer walks it, and a full collection takes microseconds instead of
+        # tenths of a second (a stall of a control loop, a cost on every curation).
+        gc.freeze()
         try:
             spinner.add_node(node)
             error = stop.spin(spinner, done(node) if done is not None else None)

@@ -5,12 +5,10 @@ The logic is :class:`umanip_ros.core.teleop.relay.Relay`'s; the input has a thre
 ``~/discard_demo`` record, ``command_owner`` hands the arm to another source and back.
 """
 
-import gc
 import sys
 
 from geometry_msgs.msg import PoseStamped, Twist
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
@@ -134,16 +132,9 @@ class TeleopRelay(Node):
         super().destroy_node()
 
 
-def _executor(node):
-    # Everything built so far (modules, the node) lives for the whole run: frozen, a full
-    # garbage collection no longer walks it, which would stall the relay now and then.
-    gc.freeze()
-    return SingleThreadedExecutor()
-
-
 def main(args=None):
     sys.setswitchinterval(SWITCH_INTERVAL_S)
-    return run_node(TeleopRelay, NODE_NAME, args, executor=_executor)
+    return run_node(TeleopRelay, NODE_NAME, args)
 
 
 if __name__ == '__main__':
