@@ -20,11 +20,13 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Joy
 from std_srvs.srv import Trigger
 
 from umanip_ros.core import paths
 from umanip_ros.core.data import bag_reader
+from umanip_ros.core.data.cdr import twist_to_cdr
 from umanip_ros.core.data.schema import COMMAND_TOPIC, POSE_TOPIC, TOOL_DOWN_QUAT
 from umanip_ros.core.data.schema import SPACENAV_JOY_TOPIC as JOY_TOPIC
 from umanip_ros.core.data.schema import SPACENAV_TWIST_TOPIC as TWIST_TOPIC
@@ -206,6 +208,18 @@ def test_inputs_are_relayed_without_an_executor(ros_context, tmp_path):
         executor.shutdown()
         other.destroy_node()
         relay.destroy_node()
+
+
+def test_inputs_and_commands_travel_as_bytes_that_rclpy_reads_and_writes(relay_graph):
+    graph, relay, probe = relay_graph()
+    v = [0.01, -0.02, 0.0, 0.0, 0.0, 0.0]
+    assert twist_to_cdr(v) == serialize_message(convert.array_to_twist(v))
+    # Bytes that the relay's own unpacking does not take (a writer's longer padding) are read
+    # by rclpy's deserializer: the input is relayed all the same.
+    relay._on_twist(serialize_message(convert.array_to_twist(v)) + bytes(8))
+    graph.wait_for(lambda: any(np.allclose(c, v) for _, c in probe.received()), 5.0,
+                   'the input relayed')
+    assert relay.stats['inputs'] == 1 and relay.stats['bad_inputs'] == 0
 
 
 def _dedup(values):

@@ -48,13 +48,14 @@ def take_waiting(subscription):
 class InputThread:
     """``callback(msg)`` for every message on ``topic`` as it arrives, in a thread of its own.
 
-    It creates the subscription on ``node`` (``msg_type``, ``topic``, ``qos``); :meth:`start`
-    starts the thread, :meth:`stop` ends it within :data:`WAIT_NS`.
+    It creates the subscription on ``node`` (``msg_type``, ``topic``, ``qos``; with ``raw`` the
+    callback gets the serialized bytes); :meth:`start` starts the thread, :meth:`stop` ends it
+    within :data:`WAIT_NS`.
     """
 
-    def __init__(self, node, msg_type, topic, callback, qos, name='input'):
+    def __init__(self, node, msg_type, topic, callback, qos, name='input', raw=False):
         self.subscription = node.create_subscription(msg_type, topic, callback, qos,
-                                                     callback_group=NotByTheExecutor())
+                                                     callback_group=NotByTheExecutor(), raw=raw)
         self._context = node.context
         self._callback = callback
         self._stop = threading.Event()

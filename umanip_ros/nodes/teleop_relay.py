@@ -11,13 +11,15 @@ from geometry_msgs.msg import PoseStamped, Twist
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import Joy
 from std_srvs.srv import Trigger
 
 from umanip_ros.core import checks
+from umanip_ros.core.data.cdr import twist_from_cdr, twist_to_cdr
 from umanip_ros.core.data.schema import (
     BASE_FRAME, COMMAND_TOPIC, EE_FRAME, POSE_TOPIC, SPACENAV_JOY_TOPIC, SPACENAV_TWIST_TOPIC)
+from umanip_ros.core.errors import DataError
 from umanip_ros.core.robot.control import ZERO_REASONS
 from umanip_ros.core.teleop.relay import PARAMETERS as RELAY_PARAMETERS, relay_from_parameters
 from umanip_ros.nodes import convert, qos
@@ -54,13 +56,14 @@ class TeleopRelay(Node):
         self._pub = self.create_publisher(Twist, COMMAND_TOPIC, COMMAND_QOS,
                                           callback_group=relay_group)
         self._relay = relay_from_parameters(
-            p, lambda v: self._pub.publish(convert.array_to_twist(v)),
+            p, lambda v: self._pub.publish(twist_to_cdr(v)),
             lambda: self.get_clock().now().nanoseconds, self._log,
             offered_qos=lambda: qos.offered_qos(self, (COMMAND_TOPIC, POSE_TOPIC)))
         self._relay.hand_over(p['command_owner'])
         refuse_bad_updates(self, {'command_owner': self._relay.hand_over})
+        # The input as bytes: six doubles unpacked, no message object (see core/data/cdr.py).
         self._input = InputThread(self, Twist, SPACENAV_TWIST_TOPIC, self._on_twist, INPUT_QOS,
-                                  name='relay-input')
+                                  name='relay-input', raw=True)
         for feedback, profile in ((True, FEEDBACK_QOS), (False, POSE_QOS)):
             self.create_subscription(PoseStamped, POSE_TOPIC, self._pose_callback(feedback),
                                      profile, callback_group=relay_group)
@@ -88,8 +91,12 @@ class TeleopRelay(Node):
         if problem is not None:
             self.get_logger().warning(f'{topic}: {problem}', throttle_duration_sec=WARN_THROTTLE_S)
 
-    def _on_twist(self, msg):
-        self._warn(SPACENAV_TWIST_TOPIC, self._relay.input(convert.twist_to_array(msg)))
+    def _on_twist(self, data):
+        try:
+            twist6 = twist_from_cdr(data)
+        except DataError:   # another encapsulation: the general deserializer
+            twist6 = convert.twist_to_array(deserialize_message(data, Twist))
+        self._warn(SPACENAV_TWIST_TOPIC, self._relay.input(twist6))
 
     def _on_timer(self):
         if self._relay.tick():

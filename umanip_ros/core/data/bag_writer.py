@@ -23,6 +23,7 @@ from rosbags.serde import SerdeError
 from rosbags.typesys import TypesysError
 
 from umanip_ros.core.data.bag_reader import checked_metadata, METADATA, one_line, READ_ERRORS
+from umanip_ros.core.data.cdr import twist_to_cdr
 from umanip_ros.core.data.schema import (
     bag_name, COMMAND_TOPIC, COMMAND_TYPE, CURATED_KEY, DEFAULT_STORAGE, OFFERED_QOS, POSE_FRAME,
     POSE_TOPIC, POSE_TYPE, ROS_DISTRO, storage_plugin, STORAGE_SUFFIXES, STORAGES, typestore)
@@ -151,9 +152,6 @@ class DemoBagWriter:
         self._pose_topic = pose_topic
         self._register(command_topic, COMMAND_TYPE)
         self._register(pose_topic, POSE_TYPE)
-        twist, vector3 = self._ts.types[COMMAND_TYPE], self._ts.types['geometry_msgs/msg/Vector3']
-        self._make_twist = lambda v: twist(linear=vector3(x=v[0], y=v[1], z=v[2]),
-                                           angular=vector3(x=v[3], y=v[4], z=v[5]))
         self._make_pose = _pose_factory()
 
     def __enter__(self):
@@ -217,8 +215,7 @@ class DemoBagWriter:
 
     # The checked values go straight to these, so write_demonstration checks whole arrays once.
     def _command(self, t, v):
-        self._write(self._command_topic, COMMAND_TYPE, t,
-                    self._serialize(self._make_twist(v), COMMAND_TYPE))
+        self._write(self._command_topic, COMMAND_TYPE, t, twist_to_cdr(v))
 
     def _pose(self, t, v, frame_id):
         self._write(self._pose_topic, POSE_TYPE, t,

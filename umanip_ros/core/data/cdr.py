@@ -1,0 +1,45 @@
+"""The command's wire format: a ``geometry_msgs/msg/Twist`` as CDR bytes, packed directly.
+
+A Twist is six float64 (``linear.x y z``, ``angular.x y z``) after the 4-byte CDR encapsulation
+header, with no padding (each double falls on an 8-byte boundary of the body).  The relay reads
+every space-mouse input and sends and records every command in this form, at 1 kHz: packing the
+six numbers costs a small part of what a message object and rclpy's or rosbags' serializer
+cost.  The bytes are exactly what rclpy and rosbags produce for the same message (tested).
+"""
+
+import struct
+
+from umanip_ros.core.errors import DataError
+
+#: Encapsulation headers: CDR (XCDR1) little endian and big endian, no options.
+CDR_LE = b'\x00\x01\x00\x00'
+CDR_BE = b'\x00\x00\x00\x00'
+#: Plain XCDR2, which aligns doubles to 4 bytes only: for a Twist the same layout.
+CDR2_LE = b'\x00\x07\x00\x00'
+CDR2_BE = b'\x00\x06\x00\x00'
+_LITTLE, _BIG = struct.Struct('<6d'), struct.Struct('>6d')
+_TWIST = {CDR_LE: _LITTLE, CDR2_LE: _LITTLE, CDR_BE: _BIG, CDR2_BE: _BIG}
+#: Bytes of a Twist: the header and the six doubles.
+TWIST_CDR_SIZE = len(CDR_LE) + _TWIST[CDR_LE].size
+
+
+def twist_to_cdr(twist6):
+    """The CDR bytes (little endian, as rclpy on x86 writes them) of a twist ``vx .. wz``."""
+    return CDR_LE + _TWIST[CDR_LE].pack(*twist6)
+
+
+def twist_from_cdr(data):
+    """The six numbers ``vx .. wz`` of a Twist's CDR bytes, as a tuple of floats.
+
+    Raises
+    ------
+    DataError
+        ``data`` is not a plain CDR Twist (another encapsulation, such as a parameter list,
+        or the wrong length); the general deserializer reads those.
+    """
+    packer = _TWIST.get(bytes(data[:4]))
+    # A writer may pad the end to a multiple of 4 or 8 bytes.
+    if packer is None or not TWIST_CDR_SIZE <= len(data) <= TWIST_CDR_SIZE + 4:
+        raise DataError(f'not a plain CDR Twist: {len(data)} bytes with encapsulation '
+                        f'{bytes(data[:4]).hex()}')
+    return packer.unpack_from(data, len(CDR_LE))
