@@ -26,11 +26,13 @@ import time
 
 from umanip_ros.core.data.bag_writer import DemoBagWriter
 from umanip_ros.core.data.schema import (
-    COMMAND_TOPIC, DEFAULT_STORAGE, POSE_TOPIC, POSE_TYPE, storage_plugin)
+    COMMAND_TOPIC, DEFAULT_STORAGE, POSE_TOPIC, POSE_TYPE, storage_plugin, typestore)
 from umanip_ros.core.errors import BagFormatError, ConfigError, UmanipError
 from umanip_ros.core.teleop.spacenav import GESTURE_DISCARD, GESTURE_START, GESTURE_STOP
 
 DEMO_PREFIX = 'demo_'
+#: The writer thread's pause between batches (s): what a stop waits more, at most.
+BATCH_PAUSE_S = 0.01
 RECORDING_DIR = '.recording'
 _DEMO_NAME = re.compile(r'^demo_(\d+)$')
 _SESSION_NAME = re.compile(r'^[A-Za-z0-9][A-Za-z0-9_.-]*$')
@@ -131,6 +133,9 @@ class RecordingSession:
         self._log = log or (lambda level, line: None)
         self._offered_qos = offered_qos or dict
         storage_plugin(storage)
+        # Built now, not by the writer thread as the first demonstration starts: that takes
+        # the interpreter lock for a good tenth of a second, while the relay's inputs wait.
+        typestore()
         self.storage = storage
         name = default_session_name() if not session else str(session)
         if not _SESSION_NAME.match(name):
@@ -291,11 +296,26 @@ class RecordingSession:
 
     # -- the writer thread --------------------------------------------------------------------
 
+    def _items(self):
+        """The queue's items, in batches: between two, the thread sleeps ``BATCH_PAUSE_S``.
+
+        A thread that waits in ``get`` is woken by every message put, a thousand times a second
+        and more while the relay records, and each wake-up is a context switch that costs the
+        relay's process far more than writing the message; paused, it finds a batch waiting.
+        """
+        while True:
+            yield self._queue.get()
+            while True:
+                try:
+                    yield self._queue.get_nowait()
+                except queue.Empty:
+                    break
+            time.sleep(BATCH_PAUSE_S)
+
     def _write_loop(self):
         writers = {}  # demo name -> DemoBagWriter (or None after a failure)
         failed = {}
-        while True:
-            item = self._queue.get()
+        for item in self._items():
             kind = item[0]
             if kind == 'quit':
                 break
