@@ -180,7 +180,7 @@ def test_inputs_are_relayed_without_an_executor(ros_context, tmp_path):
     relay = TeleopRelay(context=context, parameter_overrides=[
         Parameter('output_dir', value=str(tmp_path)), Parameter('rate_hz', value=0.1),
         *(Parameter(k, value=v) for k, v in PLAIN.items())])
-    # Nothing spins its pose subscription either: hand the core its pose.
+    # No pose is published here: hand the core one.
     relay._relay.pose([0.5, 0.0, 0.3, *TOOL_DOWN_QUAT], 'lbr_link_0', bytes)
     other = rclpy.create_node('robot_and_mouse', context=context)
     pub = other.create_publisher(Twist, TWIST_TOPIC, QoSProfile(depth=100))

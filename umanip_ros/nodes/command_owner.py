@@ -28,6 +28,7 @@ class CommandClaim:
     """Takes the command topic from the relay ``relay_node`` for ``node`` and gives it back."""
 
     def __init__(self, node, relay_node):
+        self._node = node
         self.name = node.get_fully_qualified_name()
         self.relay_node = relay_node
         # A group of its own: the answer must get through while the coroutine that waits for
@@ -65,7 +66,7 @@ class CommandClaim:
                 not self._client.service_is_ready() and time.monotonic() < deadline:
             await NextRound()
         future = self._request(take)
-        await until_done(future, CLAIM_TIMEOUT_S)
+        await until_done(future, CLAIM_TIMEOUT_S, self._node.executor.wake)
         return self._outcome(future, take)
 
     def switch_blocking(self, take, wait_for_relay=False):

@@ -60,8 +60,10 @@ class EndEffectorPublisher(Node):
         self._frame, self._topic = names['base_frame'], names['joint_states']
         self.skipped = 0
         self._pub = self.create_publisher(PoseStamped, names['pose'], POSE_QOS)
-        self._input = InputThread(self, JointState, self._topic, self._on_joint_state,
-                                  qos_profile_sensor_data, name='ee_pose-input').start()
+        self._input = InputThread(self, name='ee_pose-input')
+        self._input.subscribe(JointState, self._topic, self._on_joint_state,
+                              qos_profile_sensor_data)
+        self._input.start()
         self.get_logger().info(f'{self._topic} -> {names["pose"]}: {names["ee_frame"]} + '
                                f'{offset.tolist()} m in {self._frame}')
 

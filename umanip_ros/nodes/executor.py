@@ -81,9 +81,24 @@ class NextRound:
         yield
 
 
-async def until_done(future, timeout_s):
+async def until_done(future, timeout_s, wake):
     """Wait in an rclpy coroutine callback, without holding the executor, until ``future`` (a
-    ``concurrent.futures.Future``; None: nothing to wait for) is done, ``timeout_s`` at most."""
+    ``concurrent.futures.Future`` or an rclpy ``Future``; None: nothing to wait for) is done,
+    ``timeout_s`` at most.
+
+    ``wake()`` wakes the executor (``node.executor.wake``); it is called when ``future`` is done
+    and at the timeout.  The coroutine goes on only in the executor's next round, and an
+    executor that has nothing else to do (no timer, no message) would not come round again.
+    """
+    if future is None:
+        return
     deadline = time.monotonic() + timeout_s
-    while future is not None and not future.done() and time.monotonic() < deadline:
-        await NextRound()
+    alarm = threading.Timer(timeout_s, wake)
+    alarm.daemon = True
+    alarm.start()
+    future.add_done_callback(lambda _: wake())
+    try:
+        while not future.done() and time.monotonic() < deadline:
+            await NextRound()
+    finally:
+        alarm.cancel()

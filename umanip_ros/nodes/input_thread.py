@@ -1,21 +1,24 @@
-"""A subscription served by a thread of its own, outside the executor: the relay's input path.
+"""Subscriptions and timers served by a thread of their own, outside the executor: the relay's.
 
 An rclpy executor round costs a few tenths of a millisecond of Python (it rebuilds its wait set
-from every entity of the node), more than relaying an input, so at a 1 kHz input rate a round per
-message keeps a core busy and queues inputs behind one another.  :class:`InputThread` waits on a
-wait set that holds its one subscription alone (as ``rclpy.wait_for_message`` does) and takes
-every message that is there; the executor never sees that subscription
-(:class:`NotByTheExecutor`).
+from every entity of the node, parameter services included), more than relaying an input, so at a
+1 kHz input rate a round per message keeps a core busy and queues inputs behind one another; and
+every callback it runs holds the interpreter lock that the input then waits for.
+:class:`InputThread` waits on a wait set that holds only its own subscriptions and timers (as
+``rclpy.wait_for_message`` does for one), takes every message that is there and calls each
+callback in turn; the executor never sees those entities (:class:`NotByTheExecutor`) and keeps
+the rare work (buttons, services).  A guard condition wakes the thread when it is to stop.
 """
 
+from contextlib import ExitStack
 import threading
 
 from rclpy.callback_groups import CallbackGroup
 from rclpy.exceptions import InvalidHandle
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
-#: The thread looks at its stop flag at least this often (ns).
-WAIT_NS = 100_000_000
+#: The longest single wait (ns); :meth:`InputThread.stop` wakes the thread before.
+WAIT_NS = 1_000_000_000
 
 
 class NotByTheExecutor(CallbackGroup):
@@ -46,42 +49,80 @@ def take_waiting(subscription):
 
 
 class InputThread:
-    """``callback(msg)`` for every message on ``topic`` as it arrives, in a thread of its own.
+    """Callbacks of subscriptions and timers on ``node``, called by a thread of their own.
 
-    It creates the subscription on ``node`` (``msg_type``, ``topic``, ``qos``; with ``raw`` the
-    callback gets the serialized bytes); :meth:`start` starts the thread, :meth:`stop` ends it
-    within :data:`WAIT_NS`.
+    :meth:`subscribe` and :meth:`timer` create the entities (before :meth:`start`); a
+    subscription's callback gets each message as it arrives (with ``raw``: its serialized
+    bytes), a timer's is called at its period of the node's clock.  :meth:`stop` ends the thread
+    at once; call it before the node is destroyed.
     """
 
-    def __init__(self, node, msg_type, topic, callback, qos, name='input', raw=False):
-        self.subscription = node.create_subscription(msg_type, topic, callback, qos,
-                                                     callback_group=NotByTheExecutor(), raw=raw)
-        self._context = node.context
-        self._callback = callback
+    def __init__(self, node, name='input'):
+        self._node = node
+        self._subscriptions = []
+        self._timers = []
         self._stop = threading.Event()
+        self._wake = _rclpy.GuardCondition(node.context.handle)
         self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
+
+    def subscribe(self, msg_type, topic, callback, qos, raw=False):
+        """Create a subscription whose ``callback(msg)`` this thread calls; returns it."""
+        sub = self._node.create_subscription(msg_type, topic, callback, qos,
+                                             callback_group=NotByTheExecutor(), raw=raw)
+        self._subscriptions.append(sub)
+        return sub
+
+    def timer(self, period_s, callback):
+        """Create a timer whose ``callback()`` this thread calls; returns it."""
+        timer = self._node.create_timer(period_s, callback, callback_group=NotByTheExecutor())
+        self._timers.append(timer)
+        return timer
 
     def start(self):
         self._thread.start()
         return self
 
     def stop(self):
+        if self._stop.is_set():
+            return
         self._stop.set()
+        self._wake.trigger_guard_condition()
         if self._thread.ident is not None:
-            self._thread.join(timeout=2 * WAIT_NS / 1e9)
+            self._thread.join(timeout=WAIT_NS / 1e9)
+        self._wake.destroy_when_not_in_use()
 
     def _loop(self):
-        sub = self.subscription
+        subs, timers = list(self._subscriptions), list(self._timers)
         try:
-            wait_set = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, self._context.handle)
-            while not self._stop.is_set():
-                with sub.handle:
+            with ExitStack() as in_use:
+                # Held for the whole loop: the node destroys them only after stop().
+                for entity in (*subs, *timers):
+                    in_use.enter_context(entity.handle)
+                in_use.enter_context(self._wake)
+                wait_set = _rclpy.WaitSet(len(subs), 1, len(timers), 0, 0, 0,
+                                          self._node.context.handle)
+                while not self._stop.is_set():
                     wait_set.clear_entities()
-                    wait_set.add_subscription(sub.handle)
+                    for sub in subs:
+                        wait_set.add_subscription(sub.handle)
+                    for timer in timers:
+                        wait_set.add_timer(timer.handle)
+                    wait_set.add_guard_condition(self._wake)
                     wait_set.wait(WAIT_NS)
-                msg = take_waiting(sub)
-                while msg is not None and not self._stop.is_set():
-                    self._callback(msg)
-                    msg = take_waiting(sub)
+                    due = wait_set.get_ready_entities('timer')
+                    ready = wait_set.get_ready_entities('subscription')
+                    for timer in timers:
+                        if timer.handle.pointer in due and timer.handle.is_timer_ready():
+                            timer.handle.call_timer()
+                            timer.callback()
+                    for sub in subs:
+                        if sub.handle.pointer in ready:
+                            self._take_all(sub)
         except (InvalidHandle, _rclpy.RCLError, _rclpy.InvalidHandle):
-            return      # shutting down: the context or the subscription is gone
+            return      # shutting down: the context or an entity is gone
+
+    def _take_all(self, sub):
+        msg = take_waiting(sub)
+        while msg is not None and not self._stop.is_set():
+            sub.callback(msg)
+            msg = take_waiting(sub)

@@ -1,8 +1,9 @@
 """``teleop_relay``: ``/spacenav/twist`` drives ``/lbr/command/twist``; demonstrations recorded.
 
-The logic is :class:`umanip_ros.core.teleop.relay.Relay`'s; the input has a thread of its own
-(:mod:`umanip_ros.nodes.input_thread`), the buttons and ``~/start_demo``, ``~/stop_demo``,
-``~/discard_demo`` record, ``command_owner`` hands the arm to another source and back.
+The logic is :class:`umanip_ros.core.teleop.relay.Relay`'s; the inputs, poses and ticks have a
+thread of their own (:mod:`umanip_ros.nodes.input_thread`), the buttons and ``~/start_demo``,
+``~/stop_demo``, ``~/discard_demo`` record, ``command_owner`` hands the arm to another source
+and back.  See ``docs/nodes_io.md``.
 """
 
 import sys
@@ -61,15 +62,15 @@ class TeleopRelay(Node):
             offered_qos=lambda: qos.offered_qos(self, (COMMAND_TOPIC, POSE_TOPIC)))
         self._relay.hand_over(p['command_owner'])
         refuse_bad_updates(self, {'command_owner': self._relay.hand_over})
-        # The input as bytes: six doubles unpacked, no message object (see core/data/cdr.py).
-        self._input = InputThread(self, Twist, SPACENAV_TWIST_TOPIC, self._on_twist, INPUT_QOS,
-                                  name='relay-input', raw=True)
+        # Inputs, poses and ticks in a thread of their own, the input as bytes: six doubles
+        # unpacked, no message object (core/data/cdr.py); the executor has buttons and services.
+        self._input = InputThread(self, name='relay-input')
+        self._input.subscribe(Twist, SPACENAV_TWIST_TOPIC, self._on_twist, INPUT_QOS, raw=True)
         for feedback, profile in ((True, FEEDBACK_QOS), (False, POSE_QOS)):
-            self.create_subscription(PoseStamped, POSE_TOPIC, self._pose_callback(feedback),
-                                     profile, callback_group=relay_group)
+            self._input.subscribe(PoseStamped, POSE_TOPIC, self._pose_callback(feedback), profile)
+        self._input.timer(period, self._on_timer)
         self.create_subscription(Joy, SPACENAV_JOY_TOPIC, self._on_joy, 10,
                                  callback_group=relay_group)
-        self.create_timer(period, self._on_timer, callback_group=relay_group)
         services, session = MutuallyExclusiveCallbackGroup(), self.session
         for name, request in (('start_demo', session.start), ('stop_demo', session.stop),
                               ('discard_demo', session.discard)):
@@ -120,7 +121,7 @@ class TeleopRelay(Node):
         async def callback(_request, response):
             outcome = request()
             # Answer once the writer thread has finished the bag, so a script can read it next.
-            await until_done(outcome.done, CLOSE_TIMEOUT_S)
+            await until_done(outcome.done, CLOSE_TIMEOUT_S, self.executor.wake)
             response.success, response.message = outcome.reply()
             if not response.success:
                 self._log('warn', f'~/{name}: {response.message}')
