@@ -1,31 +1,37 @@
 #!/usr/bin/env python3
-"""Benchmark the teleop relay: its added latency, and recording at 1 kHz input without loss.
+"""Benchmark the teleop relay against a bare rclpy echo: added latency, loss at 1 kHz, CPU.
 
-The relay runs in its own process, as ``ros2 run umanip_ros teleop_relay`` would, with its
-default executor; this script is the space mouse and the robot, the space mouse in a process of
-its own (``--sender process``, as on the robot; ``--sender thread`` puts it beside the
-receiver in this process).  The space mouse publishes ``/spacenav/twist``
-at ``--rate`` (1000 Hz) for ``--duration`` s with a sequence number in ``linear.x`` (the relay
-runs with scale 1, no dead band, no effective speed limit, twists in the base frame and the
-poses on its plane with the tool down, so that nothing is held and its command carries the
-number unchanged) and ``/lbr/state/pose`` at ``--pose-rate`` (100 Hz), and records one
-demonstration meanwhile through ``~/start_demo`` / ``~/stop_demo``.
+Two targets run one after the other, each in its own process under the same space mouse: a
+bare rclpy echo (one subscription of ``/spacenav/twist`` that republishes each message on
+``/lbr/command/twist``, spun by ``rclpy.spin``, nothing else: what the machine and rclpy cost
+on their own), then ``teleop_relay`` as ``ros2 run umanip_ros teleop_relay`` would run it,
+recording one demonstration meanwhile through ``~/start_demo`` / ``~/stop_demo``.  Both use the
+relay's QoS.  The space mouse runs in a process of its own (``--sender process``, as on the
+robot; ``--sender thread`` puts it beside the receiver in this process); it publishes
+``/spacenav/twist`` at ``--rate`` (1000 Hz) for ``--duration`` s with a sequence number in
+``linear.x`` (the relay runs with scale 1, no dead band, no effective speed limit, twists in the
+base frame and the poses on its plane with the tool down, so that nothing is held and its
+command carries the number unchanged) and ``/lbr/state/pose`` at ``--pose-rate`` (100 Hz).
 
 First, for ``MACHINE_CHECK_S`` (5 s), a loop that only sleeps 1 ms counts how often and how
 long the machine holds it up by more than 5 ms: the floor under any latency measured after.
 
 What is measured.  This process subscribes to both ``/spacenav/twist`` and
 ``/lbr/command/twist``.  For input ``i``, ``t_direct(i)`` is when the DDS layer of this process
-received it (rmw ``received_timestamp``) and ``t_relay(i)`` when it received the first relayed
-command carrying ``i``.  The added latency ``t_relay(i) - t_direct(i)`` is how much later a
-subscriber (the robot) gets the command through the relay than straight from the space mouse:
-the relay's own processing plus the one extra DDS hop, on one machine.  Both stamps are taken by
-the middleware's threads, so this process's Python scheduling does not enter them.  Inputs that
-never come back relayed count as lost commands (reported separately from the recording).
+received it (rmw ``received_timestamp``) and ``t_relay(i)`` when it received the first command
+carrying ``i``.  The added latency ``t_relay(i) - t_direct(i)`` is how much later a subscriber
+(the robot) gets the command through the target than straight from the space mouse: its own
+processing plus the one extra DDS hop, on one machine.  Both stamps are taken by the
+middleware's threads, so this process's Python scheduling does not enter them.  Inputs that
+never come back count as lost commands.  CPU is the target's user + system time while the
+inputs stream, as a share of one core.
 
 Zero loss of the recording: every input ``i`` appears among the bag's commands, and the bag
 holds exactly the poses sent.  The relay also republishes at its 100 Hz rate, so the bag holds
 more commands than inputs; the script checks that each input is there.
+
+The targets: relay p99 <= ``P99_RATIO`` (1.2) x echo p99, zero loss at 1 kHz (commands and
+recording), relay CPU <= ``RELAY_CPU`` (30 %) of a core.  Exit status 0 when all are met.
 
 Run ``python scripts/benchmark_relay.py`` (``--help`` for options).  DDS stays on this machine
 (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) in domain ``--domain-id`` (default: from the
@@ -53,6 +59,10 @@ PROCESS_TIMEOUT_S = 30.0
 SETTLE_S = 1.0
 #: Length of the check of the machine's own stalls before the benchmark.
 MACHINE_CHECK_S = 5.0
+#: The targets: relay p99 at most this times the echo's, relay CPU at most this share of a core.
+P99_RATIO = 1.2
+RELAY_CPU = 0.30
+TARGETS = ('echo', 'relay')
 
 
 def parse_args(argv):
@@ -70,9 +80,10 @@ def parse_args(argv):
     parser.add_argument('--sender', default='process', choices=('process', 'thread'),
                         help='where the space mouse runs: a process of its own, as on the robot '
                              '(default), or a thread of this process, beside the receiver')
-    parser.add_argument('--role', default='main', choices=('main', 'sender'),
+    parser.add_argument('--role', default='main', choices=('main', 'sender', 'echo'),
                         help=argparse.SUPPRESS)
-    parser.add_argument('--relay-pid', type=int, default=None, help=argparse.SUPPRESS)
+    parser.add_argument('--target', default='relay', choices=TARGETS, help=argparse.SUPPRESS)
+    parser.add_argument('--target-pid', type=int, default=None, help=argparse.SUPPRESS)
     return parser.parse_args(argv)
 
 
@@ -95,6 +106,10 @@ class Receiver:
         node.create_subscription(Twist, TWIST_TOPIC, self._on_direct, _qos(), raw=True)
         node.create_subscription(Twist, COMMAND_TOPIC, self._on_relayed, _qos(), raw=True)
 
+    def reset(self):
+        """Forget what was received (a new target, the same sequence numbers)."""
+        self.direct, self.relayed = {}, {}
+
     def _on_direct(self, data, info):
         self.direct.setdefault(_sequence(data), info['received_timestamp'])
 
@@ -103,9 +118,9 @@ class Receiver:
 
 
 class Sender:
-    """The space mouse and the pose source; starts and stops the demonstration."""
+    """The space mouse and the pose source; starts and stops the relay's demonstration."""
 
-    def __init__(self, node):
+    def __init__(self, node, target):
         from geometry_msgs.msg import PoseStamped, Twist
         from std_srvs.srv import Trigger
 
@@ -117,14 +132,17 @@ class Sender:
         self.start = node.create_client(Trigger, '/teleop_relay/start_demo')
         self.stop = node.create_client(Trigger, '/teleop_relay/stop_demo')
         self.Twist = Twist
+        self.records = target == 'relay'
 
     def wait_ready(self):
-        wait_until(lambda: self.start.service_is_ready() and self.stop.service_is_ready(),
-                   'the relay\'s services')
-        # Two subscribers of the input (the relay and the receiver), two of the poses (the
-        # relay's hold and its bag).
+        if self.records:
+            wait_until(lambda: self.start.service_is_ready() and self.stop.service_is_ready(),
+                       'the relay\'s services')
+        # Two subscribers of the input (the target and the receiver); the relay has two of the
+        # poses (its hold's and its bag's), the echo none.
         wait_until(lambda: self.twist_pub.get_subscription_count() >= 2
-                   and self.pose_pub.get_subscription_count() >= 2, 'the relay\'s subscriptions')
+                   and self.pose_pub.get_subscription_count() >= 2 * self.records,
+                   'the target\'s subscriptions')
 
     def call(self, client, timeout_s=PROCESS_TIMEOUT_S):
         from std_srvs.srv import Trigger
@@ -157,24 +175,26 @@ class Sender:
                 poses += 1
         return poses, time.perf_counter() - t0
 
-    def run(self, args, relay_pid):
-        """Warm up, record one demonstration of ``args.duration`` s of input, stop it."""
+    def run(self, args, target_pid):
+        """Warm up, stream ``args.duration`` s of input (the relay records them), settle."""
         self.wait_ready()
         pose_every = max(1, int(round(args.rate / args.pose_rate)))
         n_warm = int(args.warmup * args.rate)
         # Warm-up inputs are numbered from 10**7 up and left out of the statistics.
         self.stream(10 ** 7, n_warm, args.rate, n_warm + 1)
-        reply = self.call(self.start)
-        assert reply.success, reply.message
+        if self.records:
+            reply = self.call(self.start)
+            assert reply.success, reply.message
         n = int(args.duration * args.rate)
-        cpu_before = cpu_seconds(relay_pid), cpu_seconds(os.getpid())
+        cpu_before = cpu_seconds(target_pid), cpu_seconds(os.getpid())
         poses, took = self.stream(1, n, args.rate, pose_every)
         result = {'n': n, 'poses': poses, 'took': took,
-                  'relay_cpu': (cpu_seconds(relay_pid) - cpu_before[0]) / took,
+                  'target_cpu': (cpu_seconds(target_pid) - cpu_before[0]) / took,
                   'sender_cpu': (cpu_seconds(os.getpid()) - cpu_before[1]) / took}
-        time.sleep(SETTLE_S)  # the last inputs and poses through the relay
-        reply = self.call(self.stop)
-        assert reply.success, reply.message
+        time.sleep(SETTLE_S)  # the last inputs and poses through the target
+        if self.records:
+            reply = self.call(self.stop)
+            assert reply.success, reply.message
         return result
 
 
@@ -221,7 +241,7 @@ def _sender_main(args):
     from rclpy.executors import SingleThreadedExecutor
     rclpy.init()
     node = rclpy.create_node('benchmark_relay_sender')
-    sender = Sender(node)
+    sender = Sender(node, args.target)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     done = threading.Event()
@@ -233,7 +253,7 @@ def _sender_main(args):
     spinner = threading.Thread(target=spin, daemon=True)
     spinner.start()
     try:
-        print(json.dumps(sender.run(args, args.relay_pid)), flush=True)
+        print(json.dumps(sender.run(args, args.target_pid)), flush=True)
     finally:
         done.set()
         spinner.join(timeout=5.0)
@@ -243,13 +263,148 @@ def _sender_main(args):
     return 0
 
 
+def _echo_main():
+    """``--role echo``: the bare rclpy echo, with the relay's QoS."""
+    import rclpy
+    from geometry_msgs.msg import Twist
+
+    from umanip_ros.core.data.schema import COMMAND_TOPIC, SPACENAV_TWIST_TOPIC as TWIST_TOPIC
+    from umanip_ros.nodes.teleop_relay import COMMAND_QOS, INPUT_QOS
+    rclpy.init()
+    node = rclpy.create_node('benchmark_relay_echo')
+    pub = node.create_publisher(Twist, COMMAND_TOPIC, COMMAND_QOS)
+    node.create_subscription(Twist, TWIST_TOPIC, pub.publish, INPUT_QOS)
+    try:
+        rclpy.spin(node)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def _start_target(target, args, out):
+    """The echo or the relay, in a process of its own."""
+    if target == 'echo':
+        cmd = [sys.executable, __file__, '--role', 'echo', '--domain-id',
+               os.environ['ROS_DOMAIN_ID']]
+    else:
+        cmd = [sys.executable, '-m', 'umanip_ros.nodes.teleop_relay', '--ros-args',
+               '-p', f'output_dir:={out}', '-p', f'session:={SESSION}',
+               '-p', f'storage:={args.storage}', '-p', 'max_linear:=1.0e12',
+               '-p', 'dead_band:=0.0', '-p', 'input_timeout:=1.0', '-p', 'linear_scale:=1.0',
+               '-p', 'twist_in_tip_frame:=false', '-p', 'plane_z:=0.3',
+               '-p', 'pose_timeout:=1.0e6', '--log-level', 'warn']
+    return subprocess.Popen(cmd, env=os.environ.copy())
+
+
+def _stop(proc):
+    proc.send_signal(signal.SIGINT)
+    try:
+        proc.wait(PROCESS_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+
+
+def measure(target, args, argv, node, receiver, out):
+    """Stream the inputs through ``target``; returns its statistics."""
+    from umanip_ros.core.data.schema import COMMAND_TOPIC
+    proc = _start_target(target, args, out)
+    try:
+        wait_until(lambda: node.count_publishers(COMMAND_TOPIC) >= 1, f'the {target}')
+        receiver.reset()
+        if args.sender == 'process':
+            sender = subprocess.Popen(
+                [sys.executable, __file__, *argv, '--role', 'sender', '--target', target,
+                 '--target-pid', str(proc.pid), '--domain-id', os.environ['ROS_DOMAIN_ID']],
+                stdout=subprocess.PIPE, text=True, env=os.environ.copy())
+            try:
+                stdout, _ = sender.communicate(
+                    timeout=args.warmup + args.duration + 3 * PROCESS_TIMEOUT_S)
+            finally:
+                if sender.poll() is None:
+                    sender.kill()
+            if sender.returncode != 0:
+                raise RuntimeError(f'the sender process failed (exit {sender.returncode})')
+            result = json.loads(stdout.strip().splitlines()[-1])
+        else:
+            result = Sender(node, target).run(args, proc.pid)
+    finally:
+        _stop(proc)
+    n = result['n']
+    sent = range(1, n + 1)
+    both = [i for i in sent if i in receiver.direct and i in receiver.relayed]
+    result['latency_us'] = np.array(
+        [receiver.relayed[i] - receiver.direct[i] for i in both]) / 1e3
+    # How evenly the inputs arrived: a stalled sender catches up in a burst, and the target
+    # can only work through a burst one input after another.
+    result['gaps_us'] = np.diff(np.sort([receiver.direct[i] for i in both])) / 1e3
+    result['lost'] = n - sum(1 for i in sent if i in receiver.relayed)
+    return result
+
+
+def _ms(values_us, q):
+    return np.percentile(values_us, q) / 1e3 if len(values_us) else float('nan')
+
+
+def report(args, domain, stalls, results, streams):
+    """Print the comparison; returns whether every target is met."""
+    echo, relay = results['echo'], results['relay']
+    n = relay['n']
+    print(f'teleop_relay benchmark: {n} inputs at {args.rate:g} Hz over {relay["took"]:.2f} s '
+          f'(achieved {n / relay["took"]:.0f} Hz), poses at {args.pose_rate:g} Hz, storage '
+          f'{args.storage}, sender in a {args.sender} of its own, ROS_DOMAIN_ID={domain}')
+    print(f'the machine alone, before: a loop sleeping 1 ms was held up {len(stalls)} times '
+          f'by more than 5 ms in {MACHINE_CHECK_S:g} s'
+          + (f', longest {max(stalls):.0f} ms' if stalls else ''))
+    quantiles = (('median', 50), ('p90', 90), ('p99', 99), ('p99.9', 99.9), ('max', 100))
+    print(f'added latency (ms)  {"".join(f"{name:>8s}" for name, _ in quantiles)}'
+          f'{"lost":>7s}{"CPU":>7s}{"sender":>8s}')
+    for name, r in (('bare rclpy echo', echo), ('teleop_relay', relay)):
+        sender_cpu = f'{100 * r["sender_cpu"]:.0f} %' if args.sender == 'process' else '-'
+        cells = ''.join(f'{_ms(r["latency_us"], q):8.2f}' for _, q in quantiles)
+        print(f'{name:19s} {cells}{r["lost"]:7d}{100 * r["target_cpu"]:5.0f} %{sender_cpu:>8s}')
+    ratios = ''.join(f'{_ms(relay["latency_us"], q) / _ms(echo["latency_us"], q):7.2f}x'
+                     for _, q in quantiles)
+    print(f'{"relay / echo":19s} {ratios}')
+    for name, r in (('echo', echo), ('relay', relay)):
+        gaps = r['gaps_us']
+        if len(gaps):
+            print(f'inputs as received here while the {name} ran: interval median '
+                  f'{np.median(gaps):.0f} us, p99 {np.percentile(gaps, 99):.0f} us, '
+                  f'longest gap {gaps.max() / 1e3:.1f} ms')
+    in_bag = set(np.rint(streams.commands[:, 0]).astype(np.int64).tolist())
+    missing = [i for i in range(1, n + 1) if i not in in_bag]
+    print(f'recording: {len(streams.commands)} commands in the bag ({n} inputs, the rest the '
+          f'100 Hz republish), inputs missing from the bag: {len(missing)}; poses sent '
+          f'{relay["poses"]}, in the bag {len(streams.poses)}')
+    if missing:
+        print(f'missing inputs (first 20): {missing[:20]}')
+    p99 = _ms(relay['latency_us'], 99), _ms(echo['latency_us'], 99)
+    lossless = not missing and len(streams.poses) == relay['poses'] and relay['lost'] == 0
+    verdicts = [
+        (f'relay p99 <= {P99_RATIO:g} x echo p99 ({p99[0]:.2f} ms vs {p99[1]:.2f} ms)',
+         p99[0] <= P99_RATIO * p99[1]),
+        ('zero loss at 1 kHz (commands relayed, inputs and poses in the bag)', lossless),
+        (f'relay CPU <= {100 * RELAY_CPU:.0f} % of a core ({100 * relay["target_cpu"]:.0f} %)',
+         relay['target_cpu'] <= RELAY_CPU)]
+    for what, ok in verdicts:
+        print(f'target {what}: ' + ('met' if ok else 'NOT met'))
+    print(f'({os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the end)')
+    return all(ok for _, ok in verdicts)
+
+
 def main(argv=None):
+    argv = list(argv if argv is not None else sys.argv[1:])
     args = parse_args(argv)
     domain = args.domain_id if args.domain_id is not None else 1 + os.getpid() % 101
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     os.environ['ROS_DOMAIN_ID'] = str(domain)
     if args.role == 'sender':
         return _sender_main(args)
+    if args.role == 'echo':
+        return _echo_main()
     stalls = machine_stalls()
 
     import rclpy
@@ -258,13 +413,6 @@ def main(argv=None):
     from umanip_ros.core.data import bag_reader
 
     out = Path(tempfile.mkdtemp(prefix='umanip_bench_relay_'))
-    relay = subprocess.Popen(
-        [sys.executable, '-m', 'umanip_ros.nodes.teleop_relay', '--ros-args',
-         '-p', f'output_dir:={out}', '-p', f'session:={SESSION}', '-p', f'storage:={args.storage}',
-         '-p', 'max_linear:=1.0e12', '-p', 'dead_band:=0.0', '-p', 'input_timeout:=1.0',
-         '-p', 'linear_scale:=1.0', '-p', 'twist_in_tip_frame:=false', '-p', 'plane_z:=0.3',
-         '-p', 'pose_timeout:=1.0e6',
-         '--log-level', 'warn'], env=os.environ.copy())
     rclpy.init()
     node = rclpy.create_node('benchmark_relay')
     receiver = Receiver(node)
@@ -272,79 +420,15 @@ def main(argv=None):
     executor.add_node(node)
     spinner = threading.Thread(target=executor.spin, daemon=True)
     spinner.start()
-    sender_proc = None
     try:
-        cpu_before = cpu_seconds(os.getpid())
-        t0 = time.monotonic()
-        if args.sender == 'process':
-            sender_proc = subprocess.Popen(
-                [sys.executable, __file__, *(argv if argv is not None else sys.argv[1:]),
-                 '--role', 'sender', '--relay-pid', str(relay.pid), '--domain-id', str(domain)],
-                stdout=subprocess.PIPE, text=True, env=os.environ.copy())
-            stdout, _ = sender_proc.communicate(
-                timeout=args.warmup + args.duration + 3 * PROCESS_TIMEOUT_S)
-            if sender_proc.returncode != 0:
-                raise RuntimeError(f'the sender process failed (exit {sender_proc.returncode})')
-            result = json.loads(stdout.strip().splitlines()[-1])
-        else:
-            result = Sender(node).run(args, relay.pid)
-        # This process's share while the inputs streamed (set-up and settling included).
-        own_cpu = (cpu_seconds(os.getpid()) - cpu_before) / (time.monotonic() - t0)
-        n, poses, took, relay_cpu = (result[k] for k in ('n', 'poses', 'took', 'relay_cpu'))
-
-        sent = np.arange(1, n + 1)
-        both = [i for i in sent if i in receiver.direct and i in receiver.relayed]
-        latency_us = np.array([receiver.relayed[i] - receiver.direct[i] for i in both]) / 1e3
-        # How evenly the inputs arrived: a stalled sender catches up in a burst, and the relay
-        # can only work through a burst one input after another.
-        gaps_us = np.diff(np.sort([receiver.direct[i] for i in both])) / 1e3
-        lost_commands = n - sum(1 for i in sent if i in receiver.relayed)
+        results = {target: measure(target, args, argv, node, receiver, out)
+                   for target in TARGETS}
         streams = bag_reader.read_bag(out / SESSION / 'demo_000')
-        in_bag = set(np.rint(streams.commands[:, 0]).astype(np.int64).tolist())
-        missing = [int(i) for i in sent if int(i) not in in_bag]
-
-        print(f'teleop_relay benchmark: {n} inputs at {args.rate:g} Hz over {took:.2f} s '
-              f'(achieved {n / took:.0f} Hz), poses at {args.pose_rate:g} Hz, '
-              f'storage {args.storage}, sender in a {args.sender} of its own, '
-              f'ROS_DOMAIN_ID={domain}')
-        print(f'the machine alone, before: a loop sleeping 1 ms was held up {len(stalls)} times '
-              f'by more than 5 ms in {MACHINE_CHECK_S:g} s'
-              + (f', longest {max(stalls):.0f} ms' if stalls else ''))
-        if len(latency_us):
-            print(f'added latency (relayed minus direct receive time, {len(latency_us)} inputs): '
-                  f'median {np.median(latency_us):.0f} us, p90 {np.percentile(latency_us, 90):.0f}'
-                  f' us, p99 {np.percentile(latency_us, 99):.0f} us, '
-                  f'max {latency_us.max():.0f} us')
-        if len(gaps_us):
-            print(f'inputs as received here (direct): interval median '
-                  f'{np.median(gaps_us):.0f} us, p1 {np.percentile(gaps_us, 1):.0f} us, '
-                  f'p99 {np.percentile(gaps_us, 99):.0f} us, '
-                  f'longest gap {gaps_us.max() / 1e3:.1f} ms')
-        sender_cpu = (f', sender {100 * result["sender_cpu"]:.0f} %'
-                      if args.sender == 'process' else '')
-        print(f'CPU while streaming: relay {100 * relay_cpu:.0f} %{sender_cpu}, this process '
-              f'{100 * own_cpu:.0f} % of one core ({os.cpu_count()} cores, load average '
-              f'{os.getloadavg()[0]:.1f})')
-        print(f'relayed commands lost on the way to the subscriber: {lost_commands}')
-        print(f'recording: {len(streams.commands)} commands in the bag ({n} inputs, the rest the '
-              f'100 Hz republish), inputs missing from the bag: {len(missing)}; poses sent '
-              f'{poses}, in the bag {len(streams.poses)}')
-        if missing:
-            print(f'missing inputs (first 20): {missing[:20]}')
-        ok = not missing and len(streams.poses) == poses
-        print('zero loss: ' + ('yes' if ok else 'NO'))
-        return 0 if ok else 1
+        return 0 if report(args, domain, stalls, results, streams) else 1
     finally:
-        if sender_proc is not None and sender_proc.poll() is None:
-            sender_proc.kill()
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
-        relay.send_signal(signal.SIGINT)
-        try:
-            relay.wait(PROCESS_TIMEOUT_S)
-        except subprocess.TimeoutExpired:
-            relay.kill()
         if args.keep:
             print(f'bag kept in {out / SESSION}')
         else:
