@@ -94,7 +94,15 @@ def clamp_twist(twist6, max_linear, max_angular):
         A new array; the input is left alone.
     """
     v = np.array(twist6, dtype=np.float64).reshape(6)
-    return np.concatenate([clamp_norm(v[:3], max_linear), clamp_norm(v[3:], max_angular)])
+    # Plain floats: the control loops clamp one twist a cycle (the relay a thousand a second),
+    # and numpy's cost per call is many times the arithmetic on six numbers.
+    x = v.tolist()
+    linear, angular = math.hypot(*x[:3]), math.hypot(*x[3:])
+    if linear > max_linear:
+        v[:3] *= max_linear / linear
+    if angular > max_angular:
+        v[3:] *= max_angular / angular
+    return v
 
 
 class Watchdog:

@@ -12,6 +12,8 @@ vy), multiplies the linear part by its ``linear_scale`` and the angular part by 
 than ``input_timeout``.
 """
 
+import math
+
 import numpy as np
 
 from umanip_ros.core import checks
@@ -61,11 +63,14 @@ class CommandShaper:
         DataError
             The input is not six finite numbers.
         """
-        u = np.asarray(twist6, dtype=np.float64).reshape(-1)
-        if u.shape != (6,) or not np.isfinite(u).all():
+        u = np.asarray(twist6, dtype=np.float64).reshape(-1).tolist()
+        # Plain floats, as in clamp_twist: one input at a time, up to a thousand a second.
+        if len(u) != 6 or not all(map(math.isfinite, u)):
             raise DataError(f'twist: expected 6 finite numbers, got {np.asarray(twist6)!r}')
-        u = np.where(np.abs(u) < self.dead_band, 0.0, u)
-        return clamp_twist(u * self._gain, self.max_linear, self.max_angular)
+        band = self.dead_band
+        return clamp_twist([0.0 if abs(x) < band else x * gain
+                            for x, gain in zip(u, self._gain.tolist())],
+                           self.max_linear, self.max_angular)
 
 
 class CommandHold:
