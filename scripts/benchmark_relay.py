@@ -1,14 +1,15 @@
 #!/usr/bin/env python3
 """Benchmark the teleop relay against a bare rclpy echo: added latency, loss at 1 kHz, CPU.
 
-Two targets run one after the other, each in its own process under the same space mouse: a
+Two targets run in turn, ``--rounds`` times each (echo, relay, echo, relay, ...: the machine's
+stalls fall on both alike), each in its own process under the same space mouse: a
 bare rclpy echo (one subscription of ``/spacenav/twist`` that republishes each message on
 ``/lbr/command/twist``, spun by ``rclpy.spin``, nothing else: what the machine and rclpy cost
 on their own), then ``teleop_relay`` as ``ros2 run umanip_ros teleop_relay`` would run it,
-recording one demonstration meanwhile through ``~/start_demo`` / ``~/stop_demo``.  Both use the
+recording one demonstration a round through ``~/start_demo`` / ``~/stop_demo``.  Both use the
 relay's QoS.  The space mouse runs in a process of its own (``--sender process``, as on the
 robot; ``--sender thread`` puts it beside the receiver in this process); it publishes
-``/spacenav/twist`` at ``--rate`` (1000 Hz) for ``--duration`` s with a sequence number in
+``/spacenav/twist`` at ``--rate`` (1000 Hz) for ``--duration`` s in all with a sequence number in
 ``linear.x`` (the relay runs with scale 1, no dead band, no effective speed limit, twists in the
 base frame and the poses on its plane with the tool down, so that nothing is held and its
 command carries the number unchanged) and ``/lbr/state/pose`` at ``--pose-rate`` (100 Hz).
@@ -68,8 +69,10 @@ TARGETS = ('echo', 'relay')
 def parse_args(argv):
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--rate', type=float, default=1000.0, help='input rate in Hz (1000)')
-    parser.add_argument('--duration', type=float, default=10.0,
-                        help='seconds of recorded input (10)')
+    parser.add_argument('--duration', type=float, default=12.0,
+                        help='seconds of input through each target, all rounds together (12)')
+    parser.add_argument('--rounds', type=int, default=3,
+                        help='rounds of echo then relay, each streaming duration / rounds (3)')
     parser.add_argument('--pose-rate', type=float, default=100.0, help='pose rate in Hz (100)')
     parser.add_argument('--warmup', type=float, default=1.0,
                         help='seconds of input before the measurement (1)')
@@ -308,7 +311,7 @@ def _stop(proc):
 
 
 def measure(target, args, argv, node, receiver, out):
-    """Stream the inputs through ``target``; returns its statistics."""
+    """Stream one round's inputs through ``target``; returns its statistics."""
     from umanip_ros.core.data.schema import COMMAND_TOPIC
     proc = _start_target(target, args, out)
     try:
@@ -316,8 +319,9 @@ def measure(target, args, argv, node, receiver, out):
         receiver.reset()
         if args.sender == 'process':
             sender = subprocess.Popen(
-                [sys.executable, __file__, *argv, '--role', 'sender', '--target', target,
-                 '--target-pid', str(proc.pid), '--domain-id', os.environ['ROS_DOMAIN_ID']],
+                [sys.executable, __file__, *argv, '--duration', str(args.duration),
+                 '--role', 'sender', '--target', target, '--target-pid', str(proc.pid),
+                 '--domain-id', os.environ['ROS_DOMAIN_ID']],
                 stdout=subprocess.PIPE, text=True, env=os.environ.copy())
             try:
                 stdout, _ = sender.communicate(
@@ -344,17 +348,41 @@ def measure(target, args, argv, node, receiver, out):
     return result
 
 
+def pooled(rounds):
+    """The rounds of one target as one: counts added, samples joined, CPU over all the time."""
+    took = sum(r['took'] for r in rounds)
+    return {'n': sum(r['n'] for r in rounds), 'poses': sum(r['poses'] for r in rounds),
+            'took': took, 'lost': sum(r['lost'] for r in rounds),
+            'latency_us': np.concatenate([r['latency_us'] for r in rounds]),
+            'gaps_us': np.concatenate([r['gaps_us'] for r in rounds]),
+            **{k: sum(r[k] * r['took'] for r in rounds) / took
+               for k in ('target_cpu', 'sender_cpu')}}
+
+
+def missing_from_bags(relay_rounds, bags):
+    """Inputs of each relay round missing from its bag, and the poses sent and in the bags."""
+    from umanip_ros.core.data import bag_reader
+    missing, poses = [], 0
+    for k, (r, bag) in enumerate(zip(relay_rounds, bags)):
+        streams = bag_reader.read_bag(bag)
+        in_bag = set(np.rint(streams.commands[:, 0]).astype(np.int64).tolist())
+        missing += [(k + 1, i) for i in range(1, r['n'] + 1) if i not in in_bag]
+        poses += len(streams.poses)
+    return missing, poses
+
+
 def _ms(values_us, q):
     return np.percentile(values_us, q) / 1e3 if len(values_us) else float('nan')
 
 
-def report(args, domain, stalls, results, streams):
+def report(args, domain, stalls, results, bags):
     """Print the comparison; returns whether every target is met."""
-    echo, relay = results['echo'], results['relay']
+    echo, relay = pooled(results['echo']), pooled(results['relay'])
     n = relay['n']
-    print(f'teleop_relay benchmark: {n} inputs at {args.rate:g} Hz over {relay["took"]:.2f} s '
-          f'(achieved {n / relay["took"]:.0f} Hz), poses at {args.pose_rate:g} Hz, storage '
-          f'{args.storage}, sender in a {args.sender} of its own, ROS_DOMAIN_ID={domain}')
+    print(f'teleop_relay benchmark: {n} inputs at {args.rate:g} Hz through each target in '
+          f'{args.rounds} rounds (achieved {n / relay["took"]:.0f} Hz), poses at '
+          f'{args.pose_rate:g} Hz, storage {args.storage}, sender in a {args.sender} of its '
+          f'own, ROS_DOMAIN_ID={domain}')
     print(f'the machine alone, before: a loop sleeping 1 ms was held up {len(stalls)} times '
           f'by more than 5 ms in {MACHINE_CHECK_S:g} s'
           + (f', longest {max(stalls):.0f} ms' if stalls else ''))
@@ -374,15 +402,13 @@ def report(args, domain, stalls, results, streams):
             print(f'inputs as received here while the {name} ran: interval median '
                   f'{np.median(gaps):.0f} us, p99 {np.percentile(gaps, 99):.0f} us, '
                   f'longest gap {gaps.max() / 1e3:.1f} ms')
-    in_bag = set(np.rint(streams.commands[:, 0]).astype(np.int64).tolist())
-    missing = [i for i in range(1, n + 1) if i not in in_bag]
-    print(f'recording: {len(streams.commands)} commands in the bag ({n} inputs, the rest the '
-          f'100 Hz republish), inputs missing from the bag: {len(missing)}; poses sent '
-          f'{relay["poses"]}, in the bag {len(streams.poses)}')
+    missing, poses = missing_from_bags(results['relay'], bags)
+    print(f'recording: {len(bags)} bags, one a round; inputs missing from them: {len(missing)}; '
+          f'poses sent {relay["poses"]}, in the bags {poses}')
     if missing:
-        print(f'missing inputs (first 20): {missing[:20]}')
+        print(f'missing (round, input), the first 20: {missing[:20]}')
     p99 = _ms(relay['latency_us'], 99), _ms(echo['latency_us'], 99)
-    lossless = not missing and len(streams.poses) == relay['poses'] and relay['lost'] == 0
+    lossless = not missing and poses == relay['poses'] and relay['lost'] == 0
     verdicts = [
         (f'relay p99 <= {P99_RATIO:g} x echo p99 ({p99[0]:.2f} ms vs {p99[1]:.2f} ms)',
          p99[0] <= P99_RATIO * p99[1]),
@@ -421,10 +447,13 @@ def main(argv=None):
     spinner = threading.Thread(target=executor.spin, daemon=True)
     spinner.start()
     try:
-        results = {target: measure(target, args, argv, node, receiver, out)
-                   for target in TARGETS}
-        streams = bag_reader.read_bag(out / SESSION / 'demo_000')
-        return 0 if report(args, domain, stalls, results, streams) else 1
+        results = {target: [] for target in TARGETS}
+        per_round = argparse.Namespace(**{**vars(args), 'duration': args.duration / args.rounds})
+        for _ in range(args.rounds):
+            for target in TARGETS:
+                results[target].append(measure(target, per_round, argv, node, receiver, out))
+        bags = bag_reader.find_bags(out / SESSION)
+        return 0 if report(args, domain, stalls, results, bags) else 1
     finally:
         executor.shutdown()
         node.destroy_node()
