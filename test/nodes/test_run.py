@@ -1,10 +1,12 @@
 """``run_node``, the life cycle of every node process: how it stops, in what order, and how not.
 
 A small node of the test's own runs under ``run_node`` in a process of its own; it publishes
-from a 1 kHz timer (an executor always busy, as the simulator's is) and reports, as it is
+from a 1 kHz timer of its executor and one of an input thread (both always busy, as the
+simulator's and the relay's are) and reports, as it is
 destroyed, whether its context is still valid, then publishes once more.  Stopped by SIGINT or
 SIGTERM it must exit 0 with no traceback, destroyed before its context is shut down: rclpy's own
-signal handlers shut the context down under the spinning executor and the live node.
+signal handlers shut the context down under the spinning executor and the live node.  A callback
+that fails, in the executor or in an input thread, still stops the node with its traceback.
 """
 
 import os
@@ -23,6 +25,7 @@ import sys
 from rclpy.node import Node
 from std_msgs.msg import String
 
+from umanip_ros.nodes.input_thread import InputThread
 from umanip_ros.nodes.run import run_node
 
 
@@ -30,15 +33,19 @@ class Busy(Node):
     def __init__(self):
         super().__init__('run_node_probe')
         self.pub = self.create_publisher(String, 'run_node_probe', 10)
-        self.create_timer(0.001, self._tick)
+        self.create_timer(0.001, lambda: self._tick('executor'))
+        self.input = InputThread(self)
+        self.input.timer(0.001, lambda: self._tick('input thread'))
+        self.input.start()
         self.get_logger().info('up')
 
-    def _tick(self):
-        if FAIL:
-            raise RuntimeError('a callback failed')
+    def _tick(self, where):
+        if FAIL == where:
+            raise RuntimeError(f'a callback failed in the {where}')
         self.pub.publish(String(data='tick'))
 
     def destroy_node(self):
+        self.input.stop()
         print(f'destroyed; context ok: {self.context.ok()}', flush=True)
         self.pub.publish(String(data='a last word'))
         super().destroy_node()
@@ -48,10 +55,10 @@ sys.exit(run_node(Busy, 'run_node_probe'))
 '''
 
 
-def _start(fail=False):
+def _start(fail=None):
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(
         p for p in (str(REPO), os.environ.get('PYTHONPATH')) if p))
-    return subprocess.Popen([sys.executable, '-c', f'FAIL = {fail}\n' + NODE], env=env,
+    return subprocess.Popen([sys.executable, '-c', f'FAIL = {fail!r}\n' + NODE], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
@@ -71,13 +78,14 @@ def test_a_stop_signal_stops_spinning_then_destroys_then_shuts_down(sig):
     assert 'Traceback' not in out, out
 
 
-def test_a_failing_callback_still_shows_its_traceback_and_exits_1():
-    proc = _start(fail=True)
+@pytest.mark.parametrize('where', ['executor', 'input thread'])
+def test_a_failing_callback_still_shows_its_traceback_and_exits_1(where):
+    proc = _start(fail=where)
     try:
         out = proc.communicate(timeout=60)[0]
     finally:
         proc.kill()
     assert proc.returncode == 1, out
-    assert 'RuntimeError: a callback failed' in out, out
+    assert f'RuntimeError: a callback failed in the {where}' in out, out
     # The node and the context were shut down in order before the error was raised.
     assert 'destroyed; context ok: True' in out, out

@@ -54,7 +54,8 @@ class InputThread:
     :meth:`subscribe` and :meth:`timer` create the entities (before :meth:`start`); a
     subscription's callback gets each message as it arrives (with ``raw``: its serialized
     bytes), a timer's is called at its period of the node's clock.  :meth:`stop` ends the thread
-    at once; call it before the node is destroyed.
+    at once; call it before the node is destroyed.  A callback's exception ends the thread, and
+    the executor that spins the node raises it (through a guard condition of the node).
     """
 
     def __init__(self, node, name='input'):
@@ -63,6 +64,8 @@ class InputThread:
         self._timers = []
         self._stop = threading.Event()
         self._wake = _rclpy.GuardCondition(node.context.handle)
+        self._error = None
+        self._failed = node.create_guard_condition(self._raise_error)
         self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
 
     def subscribe(self, msg_type, topic, callback, qos, raw=False):
@@ -120,6 +123,15 @@ class InputThread:
                             self._take_all(sub)
         except (InvalidHandle, _rclpy.RCLError, _rclpy.InvalidHandle):
             return      # shutting down: the context or an entity is gone
+        except Exception as err:
+            # A callback failed: whatever executor spins the node raises it, as it would raise
+            # one of its own callbacks' errors, so the node stops with the traceback instead of
+            # living on without its input.
+            self._error = err
+            self._failed.trigger()
+
+    def _raise_error(self):
+        raise self._error
 
     def _take_all(self, sub):
         msg = take_waiting(sub)
