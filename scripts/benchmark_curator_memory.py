@@ -35,6 +35,8 @@ import time
 TARGET_MB = 50.0
 PROCESS_TIMEOUT_S = 60.0
 CALL_TIMEOUT_S = 600.0
+#: How often a call checks that the curator still runs (s).
+POLL_S = 0.5
 
 
 def parse_args(argv):
@@ -67,12 +69,18 @@ def write_bags(root, scenario_name, demos):
                              root / 'session')
 
 
-def _call(executor, client, call):
-    """One call of ~/resolve_conflicts; returns (seconds, reply) and deletes its output."""
+def _call(executor, client, call, curator):
+    """One call of ~/resolve_conflicts; returns (seconds, reply) and deletes its output.
+
+    Raises as soon as the ``curator`` process is gone: its answer would never come.
+    """
     from std_srvs.srv import Trigger
     t0 = time.monotonic()
     future = client.call_async(Trigger.Request())
-    executor.spin_until_future_complete(future, timeout_sec=CALL_TIMEOUT_S)
+    while not future.done() and time.monotonic() < t0 + CALL_TIMEOUT_S:
+        if curator.poll() is not None:
+            raise RuntimeError(f'call {call}: the curator exited (status {curator.returncode})')
+        executor.spin_until_future_complete(future, timeout_sec=POLL_S)
     if not future.done():
         raise TimeoutError(f'call {call}: no answer in {CALL_TIMEOUT_S:g} s')
     reply = future.result()
@@ -108,7 +116,7 @@ def main(argv=None):
         if not client.wait_for_service(timeout_sec=PROCESS_TIMEOUT_S):
             raise TimeoutError('the curator\'s ~/resolve_conflicts did not come up')
         at_start = resident_mb(curator.pid)
-        took, reply = _call(executor, client, 0)
+        took, reply = _call(executor, client, 0, curator)
         warm = resident_mb(curator.pid)
         print(f'curator memory over {args.calls} calls of ~/resolve_conflicts: {args.demos} '
               f'demonstrations of {args.scenario}, {args.steps} training steps, '
@@ -118,7 +126,7 @@ def main(argv=None):
         print(f'{"call":>5s} {"s":>6s} {"MB":>7s} {"growth":>7s}', flush=True)
         curve, failures = [], int(not reply.success)
         for call in range(1, args.calls + 1):
-            took, reply = _call(executor, client, call)
+            took, reply = _call(executor, client, call, curator)
             failures += not reply.success
             curve.append(resident_mb(curator.pid))
             if call % args.every == 0 or call in (1, args.calls):
