@@ -8,6 +8,7 @@ installed or not the Jazzy definition is skipped.  Timing: :class:`umanip_ros.co
 Playback` and :class:`umanip_ros.core.pacing.Pacer`.  Details: ``docs/nodes_io.md``.
 """
 
+import itertools
 import os
 import sys
 import threading
@@ -95,16 +96,21 @@ class BagReplayer(Node):
         self._thread.start()
 
     def _play(self):
-        pacer = Pacer(time.monotonic() + self._start_delay)
         events = ((due, m) for due, m in self._playback.events() if m.topic in self._outputs)
-        claimed = False
+        claimed, delay = False, self._start_delay
         try:
+            # Open the bag and read its first message now: done after the claim, it made the
+            # first message late and the next ones come in a burst.
+            first = next(events, None)
+            events = itertools.chain([] if first is None else [first], events)
             if self._claim is not None and not self._stop.wait(self._start_delay):
                 claimed, message = self._claim.switch_blocking(True)
                 if not claimed:
                     self.get_logger().error(f'not playing {COMMAND_TOPIC}: {message}')
                     return
                 self.get_logger().info(message)
+                delay = 0.0     # the recorded timing starts once the command topic is ours
+            pacer = Pacer(time.monotonic() + delay)
             for message, shifted in paced(events, pacer, self._stop.wait):
                 if shifted:
                     self.get_logger().warning(
