@@ -168,28 +168,42 @@ def _unreadable(file):
     return None
 
 
+def bag_candidates(folder, skip=()):
+    """What may be a bag in ``folder`` (itself included), without opening anything.
+
+    Yields ``(path, is_directory)``: bag directories (they hold ``metadata.yaml``; rosbag2
+    directories do not nest, so nothing below one is searched) and storage files in folders
+    without ``metadata.yaml``, in sorted order.  Subfolders named in ``skip`` are not
+    searched.
+    """
+    for dirpath, dirnames, filenames in os.walk(folder):
+        dirnames[:] = sorted(d for d in dirnames if d not in skip)
+        if METADATA in filenames:
+            dirnames.clear()
+            yield Path(dirpath), True
+            continue
+        for name in sorted(f for f in filenames if f.endswith(_STORAGE_FILE_ENDINGS)):
+            yield Path(dirpath) / name, False
+
+
 def _bags_under(folder, skipped, root):
     """Bags in ``folder`` (itself included): bag directories, and readable storage files that
     have no ``metadata.yaml``; the unreadable ones are added to ``skipped``."""
     bags = []
-    for dirpath, dirnames, filenames in os.walk(folder):
-        dirnames.sort()
-        if METADATA in filenames:
-            bags.append(Path(dirpath).resolve())
-            dirnames.clear()  # rosbag2 directories do not nest
+    for path, is_directory in bag_candidates(folder):
+        if is_directory:
+            bags.append(path.resolve())
             continue
-        for name in sorted(f for f in filenames if f.endswith(_STORAGE_FILE_ENDINGS)):
-            file = Path(dirpath) / name
-            if root is not None:
-                refuse_outside(root, file)  # before it is opened to see whether it reads
-            reason = _unreadable(file)
-            if reason is None:
-                bags.append(file.resolve())
-                continue
-            skipped.append(file)
-            _LOG.warning('%s: skipped: no %s beside it and it cannot be read alone (%s); '
-                         'an interrupted recording (the demonstration then in progress is '
-                         'lost; completed ones are safe)', file, METADATA, reason)
+        if root is not None:
+            refuse_outside(root, path)  # before it is opened to see whether it reads
+        reason = _unreadable(path)
+        if reason is None:
+            bags.append(path.resolve())
+            continue
+        skipped.append(path)
+        _LOG.warning('%s: skipped: no %s beside it and it cannot be read alone (%s); '
+                     'an interrupted recording (the demonstration then in progress is '
+                     'lost; completed ones are safe)', path, METADATA, reason)
     return bags
 
 

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from umanip_ros.core.data.schema import DEFAULT_ACTION, DEFAULT_STATE
+from umanip_ros.core.errors import DataError
 
 
 @dataclass
@@ -53,3 +54,25 @@ class Dataset:
         return Dataset(self.states[mask], self.actions[mask], self.episodes[mask],
                        self.stamps_ns[mask], self.state_names, self.action_names,
                        list(self.sources))
+
+
+def concatenate(datasets):
+    """One dataset of several (e.g. one per bag), demonstrations renumbered in order.
+
+    Every dataset must have the same state and action fields; ``sources`` follow their
+    demonstrations.
+    """
+    datasets = list(datasets)
+    if not datasets:
+        raise DataError('concatenate: no datasets')
+    first = datasets[0]
+    for d in datasets[1:]:
+        if (d.state_names, d.action_names) != (first.state_names, first.action_names):
+            raise DataError(f'concatenate: fields {d.state_names} / {d.action_names} differ '
+                            f'from {first.state_names} / {first.action_names}')
+    offsets = np.cumsum([0] + [d.n_episodes for d in datasets[:-1]])
+    return Dataset(np.concatenate([d.states for d in datasets]),
+                   np.concatenate([d.actions for d in datasets]),
+                   np.concatenate([d.episodes + k for d, k in zip(datasets, offsets)]),
+                   np.concatenate([d.stamps_ns for d in datasets]), first.state_names,
+                   first.action_names, [s for d in datasets for s in d.sources])
