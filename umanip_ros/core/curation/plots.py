@@ -7,6 +7,7 @@ use, off-screen.
 """
 
 from pathlib import Path
+import textwrap
 
 import numpy as np
 from sklearn.neighbors import KernelDensity
@@ -65,28 +66,22 @@ def _xy(states):
     return states[:, 0], states[:, 1] if states.shape[1] > 1 else np.zeros(len(states))
 
 
-def plot_uncertainty(path, dataset, resolver, scenario=None):
-    """Figure 5a: the uncertainty of each sample."""
-    plt = pyplot()
-    fig, ax = plt.subplots(figsize=(6, 5))
+def draw_uncertainty(ax, dataset, resolver, scenario=None):
+    """Figure 5a on ``ax``: the uncertainty of each sample; returns the colour scale."""
     draw_scenario(ax, scenario)
     sc = ax.scatter(*_xy(dataset.states), c=resolver.uncertainty_, s=3, cmap='viridis')
-    fig.colorbar(sc, ax=ax, label=f'uncertainty (tau = {resolver.tau_:.3g})')
     _axes(ax, dataset, 'Estimated aleatoric uncertainty')
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return sc
 
 
-def plot_clusters(path, dataset, resolver, scenario=None):
-    """Figure 5b: all samples, the clusters coloured by what became of them, the removed crossed.
+def draw_clusters(ax, dataset, resolver, scenario=None, title=None):
+    """Figure 5b on ``ax``: all samples, the clusters coloured by what became of them, the
+    removed crossed.
 
     Decided clusters (resolved or unresolved) get a colour and a legend entry each; the others
     (a turn or merge, one action choice, settled earlier) are drawn in grey, labelled by status.
     """
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(6, 5))
     draw_scenario(ax, scenario)
     ax.scatter(*_xy(dataset.states), s=2, color='tab:red', label='all samples')
     cmap = plt.get_cmap('tab10')
@@ -106,11 +101,65 @@ def plot_clusters(path, dataset, resolver, scenario=None):
     if removed.any():
         ax.scatter(*_xy(dataset.states[removed]), s=4, marker='x', color='k', alpha=0.3,
                    label=f'removed ({int(removed.sum())})')
-    _axes(ax, dataset, f'Conflict clusters (DBSCAN), tau = {resolver.tau_:.3g}')
+    _axes(ax, dataset, title or f'Conflict clusters (DBSCAN), tau = {resolver.tau_:.3g}')
+
+
+def plot_uncertainty(path, dataset, resolver, scenario=None):
+    """Figure 5a: the uncertainty of each sample."""
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(6, 5))
+    sc = draw_uncertainty(ax, dataset, resolver, scenario)
+    fig.colorbar(sc, ax=ax, label=f'uncertainty (tau = {resolver.tau_:.3g})')
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_clusters(path, dataset, resolver, scenario=None):
+    """Figure 5b (:func:`draw_clusters`)."""
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(6, 5))
+    draw_clusters(ax, dataset, resolver, scenario)
     ax.legend(fontsize=7, loc='best')
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+    return path
+
+
+def plot_feedback(path, dataset, resolver, feedback, scenario=None):
+    """The coach's picture of one update: Figures 5a and 5b side by side, with each conflict's
+    action choices (arrows as long as their votes, the kept one green) and the coverage hints
+    (yellow) on the clusters, and the update's summary as the title.  Written atomically."""
+    plt = pyplot()
+    fig, (left, right) = plt.subplots(1, 2, figsize=(12, 5.4))
+    sc = draw_uncertainty(left, dataset, resolver, scenario)
+    fig.colorbar(sc, ax=left, label=f'uncertainty (tau = {resolver.tau_:.3g})')
+    draw_clusters(right, dataset, resolver, scenario, title='Conflicts and coverage')
+    span = float(np.ptp(dataset.states[:, :2], axis=0).max()) if len(dataset) else 1.0
+    for c in feedback.conflicts:
+        x, y = _xy(np.array([list(c.center.values())]))
+        for ch in c.choices:
+            v = np.resize(np.array(list(ch.action.values())[:2], dtype=np.float64), 2)
+            v = v / (np.linalg.norm(v) or 1.0) * span * 0.04 * max(1, ch.votes)
+            right.annotate('', (x[0] + v[0], y[0] + v[1]), (x[0], y[0]), arrowprops={
+                               'color': 'tab:green' if ch.kept else 'tab:red', 'width': 2})
+        right.annotate(f'{c.verdict} ({c.lead} ahead)', (x[0], y[0]), fontsize=8,
+                       xytext=(8, -12), textcoords='offset points')
+    for h in feedback.hints:
+        pts = np.array([list(p.values()) for p in (h.path or [h.where])])
+        px, py = _xy(pts)
+        right.plot(px, py, color='gold', lw=4 if h.kind == 'route' else 0, marker='s',
+                   ms=4 if h.kind == 'route' else 10, alpha=0.8)
+    right.legend(fontsize=7, loc='best')
+    fig.suptitle('\n'.join(textwrap.wrap(feedback.summary(), 150)), fontsize=9)
+    fig.tight_layout()
+    path = Path(path)
+    tmp = path.with_name(path.stem + '.tmp' + path.suffix)
+    fig.savefig(tmp, dpi=90)
+    plt.close(fig)
+    tmp.replace(path)
     return path
 
 
