@@ -23,6 +23,7 @@ CONSOLE_SCRIPTS = [
     'teleop_relay = umanip_ros.nodes.teleop_relay:main',
     'curator = umanip_ros.nodes.curator:main',
     'policy = umanip_ros.nodes.policy:main',
+    'coach = umanip_ros.nodes.coach:main',
     'replay = umanip_ros.nodes.replay:main',
 ]
 

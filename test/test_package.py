@@ -27,6 +27,7 @@ DATA_FOLDERS = ('config', 'launch', 'urdf')
 
 EXEC_DEPENDS = {
     'rclpy', 'geometry_msgs', 'sensor_msgs', 'std_msgs', 'std_srvs', 'rosgraph_msgs',
+    'visualization_msgs',
     'python3-torch', 'python3-sklearn', 'python3-scipy', 'python3-numpy', 'python3-yaml',
     'python3-matplotlib', 'python3-pybullet-pip', 'python3-rosbags-pip', 'python3-safetensors-pip',
 }

@@ -2,9 +2,14 @@
 
 ``ros2 bag record`` writes, for each topic, the profiles its publishers offered, so that
 ``ros2 bag play`` offers the same again; :func:`offered_qos` asks the graph the same way for the
-relay's bags (``umanip_ros.core.data.schema.qos_profile`` is the form).
+relay's bags (``umanip_ros.core.data.schema.qos_profile`` is the form).  :data:`LATCHED` is the
+profile of the latest-state topics (a late subscriber gets the last message).
 """
 
+from rclpy.qos import DurabilityPolicy, QoSProfile
+
+#: Transient local, depth 1: the latest state (``~/status``, ``~/progress``) for late subscribers.
+LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 _INFINITE_NS = 2 ** 63 - 1
 
 
