@@ -15,13 +15,14 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data
 from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
 
 from umanip_ros.core.data.schema import CONTACT_TOPIC, POSE_TOPIC
 from umanip_ros.core.errors import UmanipError
 from umanip_ros.nodes import convert
+from umanip_ros.nodes.qos import LATCHED
 
 NODE_NAME = 'umanip_demo'
 TEACHER_STATUS_TOPIC = '/scripted_teacher/status'
@@ -50,8 +51,7 @@ class DemoWatcher(Node):
         self.trial_done = threading.Event()
         self._group = ReentrantCallbackGroup()
         self._service_clients = {}
-        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.create_subscription(String, TEACHER_STATUS_TOPIC, self._on_status, latched,
+        self.create_subscription(String, TEACHER_STATUS_TOPIC, self._on_status, LATCHED,
                                  callback_group=self._group)
         self.create_subscription(PoseStamped, POSE_TOPIC, self._on_pose,
                                  qos_profile_sensor_data, callback_group=self._group)

@@ -13,10 +13,11 @@ report is logged too.
 import json
 import time
 
-from rclpy.qos import DurabilityPolicy, QoSProfile
 from std_msgs.msg import String
 
-PROGRESS_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+from umanip_ros.nodes.qos import LATCHED
+
+PROGRESS_QOS = LATCHED
 
 
 class ProgressTopic:

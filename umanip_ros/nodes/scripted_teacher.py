@@ -10,7 +10,7 @@ from geometry_msgs.msg import PoseStamped, Twist
 from rcl_interfaces.srv import SetParameters
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Joy
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -22,6 +22,7 @@ from umanip_ros.core.task.scenario import load_scenario
 from umanip_ros.core.teleop import spacenav
 from umanip_ros.core.teleop.teleoperator import scripted_cycle
 from umanip_ros.nodes import convert
+from umanip_ros.nodes.qos import LATCHED
 from umanip_ros.nodes.run import core_logger, declare_parameters, run_node
 
 NODE_NAME = 'scripted_teacher'
@@ -70,8 +71,7 @@ class ScriptedTeacherNode(Node):
             **{k: p[k] for k in CYCLE})
         self._twist_pub = self.create_publisher(Twist, SPACENAV_TWIST_TOPIC, 10)
         self._joy_pub = self.create_publisher(Joy, SPACENAV_JOY_TOPIC, 10)
-        self._status_pub = self.create_publisher(
-            String, '~/status', QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self._status_pub = self.create_publisher(String, '~/status', LATCHED)
         self.create_subscription(PoseStamped, POSE_TOPIC, self._on_pose, qos_profile_sensor_data)
         self.create_service(Trigger, '~/start_demo', self._on_start_demo)
         self._set_params = self._reset = None

@@ -80,7 +80,7 @@ def marker_specs(feedback):
         elif h.kind == ROUTE:
             out.append(MarkerSpec('coverage', 2 * j, 'line_strip', h.xyz, (0.3 * r, 0, 0),
                                   COLORS['coverage']))
-        out.append(MarkerSpec('coverage', 2 * j + 1, 'text', (h.xyz[len(h.xyz) // 2] +
-                                                             [0, 0, 0.5 * r])[None],
-                              (0, 0, 0.3 * r), COLORS['coverage'], f'{h.covered_by} demo(s)'))
+        label = (h.xyz[len(h.xyz) // 2] + [0, 0, 0.5 * r])[None]
+        out.append(MarkerSpec('coverage', 2 * j + 1, 'text', label, (0, 0, 0.3 * r),
+                              COLORS['coverage'], f'{h.covered_by} demo(s)'))
     return out
