@@ -77,7 +77,7 @@ class Coach(Node):
                                            self.get_clock().now().to_msg()))
 
     def destroy_node(self):
-        """Stop the worker (an update in progress runs to its end) before the node goes."""
+        """Stop the worker (a confirming fit stops early) before the node goes."""
         self._loop.stop()
         super().destroy_node()
 

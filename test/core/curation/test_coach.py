@@ -81,6 +81,13 @@ def test_the_fit_from_scratch_gives_way_to_a_new_demonstration(tmp_path, toy_bag
     _settle(loop)
     assert [f.demonstrations for f in published[n:]] == [4, 4]
     assert [f.fit for f in published[n:]] == [WARM, SCRATCH]
+    # Stopping the coach stops a confirmation too, silently: nothing is lost, nothing said.
+    toy_bags(session, [1], first=4)
+    loop.step()
+    loop.step()
+    n, said = len(published), len(lines)
+    loop.stop()
+    assert loop.step() and len(published) == n and len(lines) == said
 
 
 def test_an_unreadable_bag_is_named_in_the_status_once_and_the_rest_counts(tmp_path, toy_bags):

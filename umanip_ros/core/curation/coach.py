@@ -199,7 +199,8 @@ class CoachLoop:
         self._thread.start()
 
     def stop(self, timeout_s=10.0):
-        """Ask the worker to stop and wait for it (a fit in progress runs to its end)."""
+        """Ask the worker to stop and wait for it: a confirming fit stops at its next progress
+        report, a warm update or a picture in progress runs to its end."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout_s)
@@ -249,9 +250,10 @@ class CoachLoop:
             try:
                 feedback = self.coach.update(self._state.dataset(), self._state.skipped,
                                              self.watcher.session_dir, from_scratch=True,
-                                             superseded=self.watcher.changed_since_poll)
+                                             superseded=self._superseded)
             except Superseded:
-                self.log('info', 'the fit from scratch gave way to a new demonstration')
+                if not self._stop.is_set():
+                    self.log('info', 'the fit from scratch gave way to a new demonstration')
                 return True
             self._confirm_due = False
             self._deliver(feedback)
@@ -263,6 +265,10 @@ class CoachLoop:
             self.log('info', f'picture: {path}')
             return True
         return False
+
+    def _superseded(self):
+        # A new bag, or the node going: either way the confirmation is not wanted now.
+        return self._stop.is_set() or self.watcher.changed_since_poll()
 
     def _deliver(self, feedback):
         if self.coach.coach.pictures and feedback.demonstrations:
