@@ -77,6 +77,10 @@ def test_shortened_demo(tmp_path, mode):
             assert f'{name:8s} trial {k:2d}/{TRIALS}:' in text
     assert 'ETA' in text and 's left' in text
     assert 'clusters:' in text and str(out / 'results.json') in text
+    # The coach beside the relay: its feedback in the log, its last report in the results,
+    # the same decision as the curator's on the same bags.
+    assert f'[{SCENARIO}] coach (' in text
+    assert f'[{SCENARIO}] coach agrees with the curator' in text
 
     results = json.loads((out / 'results.json').read_text())
     entry = results['scenarios'][SCENARIO]
@@ -86,6 +90,9 @@ def test_shortened_demo(tmp_path, mode):
     assert entry['demonstrations'] == DEMOS
     assert isinstance(entry['clusters'], int) and isinstance(entry['removed'], int)
     assert 0 <= entry['removed'] < entry['samples']
+    coach = entry['coach']
+    assert coach['demonstrations'] == DEMOS and coach['confirmed'], coach
+    assert coach['agrees_with_curator'] and coach['disagreements'] == []
     assert set(entry['policies']) == set(POLICIES)
     for name, r in entry['policies'].items():
         assert r['trials'] == TRIALS, name
@@ -95,7 +102,8 @@ def test_shortened_demo(tmp_path, mode):
         timeout = load_scenario(SCENARIO).evaluation.timeout_s
         assert all(0 < d <= timeout + 1e-6 for d in r['durations_s']), r['durations_s']
 
-    bags = sorted((out / SCENARIO / 'demos').iterdir())
+    session = out / SCENARIO / 'demos'
+    bags = sorted(p for p in session.iterdir() if p.name != 'coach')
     assert len(bags) == DEMOS, bags
     assert all((b / 'metadata.yaml').is_file() for b in bags)
     assert (out / SCENARIO / 'trials.png').stat().st_size > 10_000

@@ -1,8 +1,9 @@
 """``umanip demo``: the paper's experiments end to end over real ROS 2 topics, in simulation.
 
 For each scenario the demo starts the graph (``iiwa_sim`` publishing ``/clock`` faster than real
-time, ``ee_pose``, ``scripted_teacher``, ``teleop_relay`` and ``curator``, every node on sim time),
-lets the scripted teacher record the demonstrations through the relay's buttons, calls
+time, ``ee_pose``, ``scripted_teacher``, ``teleop_relay``, ``coach`` and ``curator``, every node on
+sim time), lets the scripted teacher record the demonstrations through the relay's buttons (the
+coach's feedback after each goes into the log, its last report into ``results.json``), calls
 ``/curator/resolve_conflicts`` on the recorded session (which trains the behavioural-cloning
 policies on the curated and on the raw data), trains a mixture-density policy on the raw data, and
 then drives the simulated arm with the ``policy`` node from the evaluator's start points:
@@ -61,14 +62,15 @@ def run(scenarios, out, n_demos=None, n_trials=None, params=None, processes=True
         sc_out = out / sc.name
         sc_out.mkdir(parents=True, exist_ok=True)
         demos = sc.demonstrations if n_demos is None else int(n_demos)
-        summary, models, n_bags = record_and_curate(sc, sc_out, demos, params, opts, log,
-                                                    progress)
+        summary, models, n_bags, coach = record_and_curate(sc, sc_out, demos, params, opts,
+                                                           log, progress)
         t_record = time.monotonic() - t
         evaluations, rtf = evaluate_policies(sc, sc_out, models, n_trials, opts, log)
         plot = plot_trials(sc_out / 'trials.png', sc, evaluations)
         results['scenarios'][sc.name] = results_entry(
             sc, summary, n_bags, evaluations,
             real_time_factor={'evaluation': {k: round(v, 2) for k, v in rtf.items()}},
+            coach=coach,
             outputs={'demos': str(sc_out / 'demos'), 'curated': summary['output_dir'],
                      'plots': summary['outputs'].get('plots', []),
                      'trials_plot': str(plot), 'models': models},

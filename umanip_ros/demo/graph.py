@@ -28,6 +28,7 @@ NODES = {
     'scripted_teacher': ('umanip_ros.nodes.scripted_teacher', 'ScriptedTeacherNode'),
     'teleop_relay': ('umanip_ros.nodes.teleop_relay', 'TeleopRelay'),
     'curator': ('umanip_ros.nodes.curator', 'Curator'),
+    'coach': ('umanip_ros.nodes.coach', 'Coach'),
     'policy': ('umanip_ros.nodes.policy', 'PolicyRunner'),
 }
 # Wall-clock bounds of waits that only a broken graph exceeds.
@@ -36,10 +37,12 @@ CALL_TIMEOUT_S = 20.0
 EMBEDDED_SWITCH_INTERVAL_S = 0.0005
 #: Nodes that get a single-threaded executor of their own in one-process mode.
 OWN_EXECUTOR = ('teleop_relay',)
-#: Nodes that own the clock or need none.
-CLOCKLESS = ('iiwa_sim', 'ee_pose')
-#: Nodes whose INFO lines would flood the console (a reset per trial): WARN and up only.
-QUIET = ('iiwa_sim', 'ee_pose', 'scripted_teacher', 'teleop_relay', 'policy')
+#: Nodes that own the clock or need none (the coach's only time is its markers' stamps: a
+#: /clock subscription would cost it a callback every 10 ms of sim time).
+CLOCKLESS = ('iiwa_sim', 'ee_pose', 'coach')
+#: Nodes whose INFO lines would flood the console (a reset per trial; the coach's lines, which
+#: the demo logs itself from its ~/status): WARN and up only.
+QUIET = ('iiwa_sim', 'ee_pose', 'scripted_teacher', 'teleop_relay', 'policy', 'coach')
 
 
 def set_ros_environment(domain_id=None):

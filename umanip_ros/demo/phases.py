@@ -1,9 +1,11 @@
 """The demo's two phases for one scenario: record and curate, then evaluate every policy.
 
 :func:`record_and_curate` lets the scripted teacher demonstrate through the relay's buttons until
-the session holds the demonstrations, calls ``/curator/resolve_conflicts`` on it and trains the
-mixture-density baseline; :func:`evaluate_policies` drives the simulated arm with the ``policy``
-node from the evaluator's start points, one model after the other, each trial decided by
+the session holds the demonstrations, with the ``coach`` beside the relay (its feedback after
+each demonstration goes into the log), calls ``/curator/resolve_conflicts`` on it, takes the
+coach's last report on the same bags and trains the mixture-density baseline;
+:func:`evaluate_policies` drives the simulated arm with the ``policy`` node from the
+evaluator's start points, one model after the other, each trial decided by
 :class:`umanip_ros.core.evaluation.trials.Trial`.
 """
 
@@ -13,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from umanip_ros.core.curation.coach import DETECTION
+from umanip_ros.core.curation.feedback import coach_entry
 from umanip_ros.core.data import bag_reader
 from umanip_ros.core.data.schema import SPACENAV_JOY_TOPIC
 from umanip_ros.core.errors import UmanipError
@@ -22,6 +26,9 @@ from umanip_ros.core.evaluation.trials import summarize, Trial
 from umanip_ros.demo.graph import CALL_TIMEOUT_S, Graph, START_TIMEOUT_S
 
 SETTLE_TOLERANCE_M = 0.005
+#: Wall time the demo waits, after the curation, for the coach's confirmed report of every bag.
+#: The coach runs at lowered priority beside the recording and the training, so it may lag.
+COACH_WAIT_S = 120.0
 
 
 def _wait(predicate, timeout_s, what, graph, poll_s=0.05):
@@ -37,7 +44,8 @@ def _wait(predicate, timeout_s, what, graph, poll_s=0.05):
 
 
 def record_and_curate(scenario, out, n_demos, params, opts, log, progress):
-    """Phase 1: record the demonstrations through the relay, curate them, train the MDN."""
+    """Phase 1: record the demonstrations through the relay with the coach beside it, curate
+    them, take the coach's last report, train the MDN."""
     tag = f'[{scenario.name}]'
     source = str(Path(scenario.source).resolve())
     graph = Graph(opts.processes, out / 'logs' / 'record')
@@ -45,6 +53,8 @@ def record_and_curate(scenario, out, n_demos, params, opts, log, progress):
         w = graph.watch
         graph.start('curator', data_root=str(out), bag_path='demos', output_dir='curated',
                     **_curator_params(params))
+        session = out / 'demos'
+        graph.start('coach', **_coach_params(params, session, source))
         graph.start('iiwa_sim', scenario=source, publish_clock=True,
                     real_time_factor=float(opts.record_rtf))
         graph.start('ee_pose')
@@ -65,7 +75,6 @@ def record_and_curate(scenario, out, n_demos, params, opts, log, progress):
         # The teacher's first button press must reach the relay: give the two a moment to
         # match their endpoints after this node has seen both.
         time.sleep(1.0)
-        session = out / 'demos'
         _record(w, graph, session, int(n_demos), tag, log)
         # Free the CPU for the training: the simulator would go on stepping and publishing.
         if opts.processes:
@@ -78,6 +87,7 @@ def record_and_curate(scenario, out, n_demos, params, opts, log, progress):
             w = graph.watch
             graph.start('curator', data_root=str(out), bag_path='demos', output_dir='curated',
                         **_curator_params(params))
+            graph.start('coach', **_coach_params(params, session, source))
         bags = bag_reader.find_bags([session])
         log(f'{tag} recorded {len(bags)} demonstration bag(s) in {session}')
 
@@ -90,6 +100,9 @@ def record_and_curate(scenario, out, n_demos, params, opts, log, progress):
         log(f'{tag} {summary["conflict_clusters"]} conflict cluster(s), removed '
             f'{summary["removed"]} of {summary["samples"]} samples '
             f'({time.monotonic() - t:.0f} s)')
+        coach = coach_entry(_coach_report(w, graph, len(bags), tag, log), summary['clusters'])
+        log(f'{tag} coach ' + ('agrees with the curator' if coach['agrees_with_curator'] else
+                               'differs from the curator: ' + '; '.join(coach['disagreements'])))
     finally:
         graph.close()
 
@@ -97,7 +110,27 @@ def record_and_curate(scenario, out, n_demos, params, opts, log, progress):
     train_mdn(session, params, out, progress)
     models = {'raw': summary['outputs']['policy_raw'], 'curated': summary['outputs']['policy'],
               'mdn': str(out / 'policy_mdn')}
-    return summary, models, len(bags)
+    return summary, models, len(bags), coach
+
+
+def _coach_report(w, graph, n_bags, tag, log):
+    """The coach's confirmed report of all ``n_bags`` bags (its latest one after
+    :data:`COACH_WAIT_S`, said so), logged."""
+    def confirmed():
+        with w.lock:
+            st = dict(w.coach)
+        return st if st.get('demonstrations') == n_bags and st.get('confirmed') else None
+    try:
+        status = _wait(confirmed, COACH_WAIT_S, f'{tag} the coach', graph)
+    except UmanipError as err:
+        with w.lock:
+            status = dict(w.coach)
+        log(f'{tag} coach: no confirmed report of {n_bags} bags ({err}); its latest: '
+            f'{status.get("demonstrations")} demonstration(s), {status.get("fit") or "none"}')
+    log(f'{tag} coach: {status.get("summary", "no report")}')
+    for hint in status.get('coverage', []):
+        log(f'{tag} coach: {hint["text"]}')
+    return status
 
 
 def evaluate_policies(scenario, out, models, n_trials, opts, log):
@@ -179,7 +212,7 @@ def _bags(session):
 
 def _record(w, graph, session, n_demos, tag, log):
     """Have the teacher demonstrate until the relay has recorded ``n_demos`` bags."""
-    t0, attempts = time.monotonic(), 0
+    t0, attempts, said = time.monotonic(), 0, 0
     while len(_bags(session)) < n_demos:
         attempts += 1
         if attempts > 2 * n_demos:
@@ -211,6 +244,18 @@ def _record(w, graph, session, n_demos, tag, log):
             continue
         log(f'{tag} demonstration {len(before) + 1}/{n_demos}: route {status["route"]}, '
             f'{new[0]} (sim time {w.now_s():.1f} s, wall {time.monotonic() - t0:.0f} s)')
+        with w.lock:
+            coach = dict(w.coach)
+        if coach.get('update', 0) > said:
+            # The coach's latest, which may be a demonstration behind: it never holds up the
+            # recording.
+            said = coach['update']
+            log(f'{tag} coach ({coach["fit"] or "no fit"}): {coach["summary"]}')
+
+
+def _coach_params(params, session, source):
+    detection = {k: v for k, v in _curator_params(params).items() if k in DETECTION}
+    return {'session_dir': str(session), 'scenario': source, **detection}
 
 
 def _curator_params(params):

@@ -24,7 +24,7 @@ from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from umanip_ros.core.curation.coach import (
-    Coach as CoachCore, CoachLoop, CoachParams, DESCRIPTIONS as COACH_DESCRIPTIONS)
+    Coach as CoachCore, CoachLoop, CoachParams, DESCRIPTIONS as COACH_DESCRIPTIONS, DETECTION)
 from umanip_ros.core.curation.markers import marker_specs
 from umanip_ros.core.curation.params import CurationParams, DEFAULTS, DESCRIPTIONS
 from umanip_ros.core.errors import ConfigError
@@ -34,13 +34,11 @@ from umanip_ros.nodes.qos import LATCHED
 from umanip_ros.nodes.run import core_logger, declare_parameters, run_node
 
 NODE_NAME = 'coach'
-#: The curation parameters that bear on the detection (the coach trains no policy).
-CURATION = [name for name in DEFAULTS.to_dict() if name != 'policy_steps']
 PARAMETERS = {
     'session_dir': ('', 'the folder the relay records into, <output_dir>/<session>; required'),
     'scenario': ('', 'scenario (name or YAML file) drawn under the pictures; empty: none'),
     **{name: (value, COACH_DESCRIPTIONS[name]) for name, value in CoachParams().to_dict().items()},
-    **{name: (DEFAULTS.to_dict()[name], DESCRIPTIONS[name]) for name in CURATION},
+    **{name: (DEFAULTS.to_dict()[name], DESCRIPTIONS[name]) for name in DETECTION},
 }
 
 
@@ -54,7 +52,7 @@ class Coach(Node):
             raise ConfigError("parameter 'session_dir' is empty; expected the folder the relay "
                               'records into, <output_dir>/<session>')
         params = CurationParams.from_dict({name: list(p[name]) if name.endswith('_names')
-                                           else p[name] for name in CURATION})
+                                           else p[name] for name in DETECTION})
         coach = CoachParams(**{name: p[name] for name in COACH_DESCRIPTIONS})
         scenario = load_scenario(p['scenario']) if p['scenario'] else None
         self._status = self.create_publisher(String, '~/status', LATCHED)

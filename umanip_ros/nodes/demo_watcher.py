@@ -1,9 +1,10 @@
 """The demo's own node: it watches the teacher, the poses and the contacts, and calls services.
 
 ``umanip demo`` (:mod:`umanip_ros.demo`) drives the graph through it: the scripted teacher's
-``~/status``, the latest pose (whose stamp is the demo's sim time) and the contact reports come
-in here, and they end the :class:`umanip_ros.core.evaluation.trials.Trial` in progress; the
-services of the other nodes are called from here and waited for in wall time.
+and the coach's ``~/status``, the latest pose (whose stamp is the demo's sim time) and the
+contact reports come in here, and they end the
+:class:`umanip_ros.core.evaluation.trials.Trial` in progress; the services of the other nodes
+are called from here and waited for in wall time.
 """
 
 import json
@@ -26,6 +27,7 @@ from umanip_ros.nodes.qos import LATCHED
 
 NODE_NAME = 'umanip_demo'
 TEACHER_STATUS_TOPIC = '/scripted_teacher/status'
+COACH_STATUS_TOPIC = '/coach/status'
 SERVICE_TYPES = {'set_parameters': SetParameters, 'trigger': Trigger, 'set_bool': SetBool}
 
 
@@ -46,12 +48,15 @@ class DemoWatcher(Node):
         self.start_timeout_s, self.call_timeout_s = start_timeout_s, call_timeout_s
         self.lock = threading.Lock()
         self.status = {}
+        self.coach = {}     # the coach's latest ~/status
         self.xy, self.pose_s = None, -1.0
         self.trial = None
         self.trial_done = threading.Event()
         self._group = ReentrantCallbackGroup()
         self._service_clients = {}
         self.create_subscription(String, TEACHER_STATUS_TOPIC, self._on_status, LATCHED,
+                                 callback_group=self._group)
+        self.create_subscription(String, COACH_STATUS_TOPIC, self._on_coach, LATCHED,
                                  callback_group=self._group)
         self.create_subscription(PoseStamped, POSE_TOPIC, self._on_pose,
                                  qos_profile_sensor_data, callback_group=self._group)
@@ -61,6 +66,10 @@ class DemoWatcher(Node):
     def _on_status(self, msg):
         with self.lock:
             self.status = json.loads(msg.data)
+
+    def _on_coach(self, msg):
+        with self.lock:
+            self.coach = json.loads(msg.data)
 
     def _on_pose(self, msg):
         xy = convert.pose_to_array(msg)[:2]

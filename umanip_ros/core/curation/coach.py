@@ -46,6 +46,9 @@ from umanip_ros.core.robot import iiwa7
 
 #: The coach's subfolder of the session, for its pictures (never searched for bags).
 PICTURE_DIR = 'coach'
+#: The curation parameters that bear on the detection: the coach's share of the curator's (it
+#: trains no policy).
+DETECTION = [name for name in CurationParams().to_dict() if name != 'policy_steps']
 WARM, SCRATCH = 'warm start', 'from scratch'
 
 

@@ -503,3 +503,14 @@ def disagreements(conflicts, clusters):
         return [f'{len(mine)} conflict(s) against {len(theirs)} in the report']
     return [f'conflict {i}: {a} against {b}' for i, (a, b) in enumerate(zip(mine, theirs))
             if a != b]
+
+
+def coach_entry(status, clusters):
+    """What ``results.json`` keeps of the coach's last ``~/status``, beside the curator's
+    ``clusters`` on the same bags: its summary, conflicts, hints, and whether the two agree
+    (:func:`disagreements`)."""
+    differ = disagreements(status.get('conflicts', []), clusters)
+    keys = ('demonstrations', 'fit', 'confirmed', 'summary', 'conflicts', 'coverage',
+            'would_lose_a_branch', 'skipped')
+    return {**{k: status.get(k) for k in keys}, 'agrees_with_curator': not differ,
+            'disagreements': differ}

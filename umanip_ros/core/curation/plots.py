@@ -131,9 +131,15 @@ def plot_clusters(path, dataset, resolver, scenario=None):
 def plot_feedback(path, dataset, resolver, feedback, scenario=None):
     """The coach's picture of one update: Figures 5a and 5b side by side, with each conflict's
     action choices (arrows as long as their votes, the kept one green) and the coverage hints
-    (yellow) on the clusters, and the update's summary as the title.  Written atomically."""
-    plt = pyplot()
-    fig, (left, right) = plt.subplots(1, 2, figsize=(12, 5.4))
+    (yellow) on the clusters, and the update's summary as the title.  Written atomically.
+
+    Drawn on a figure of its own, outside pyplot's global state: the coach draws in its worker
+    thread while, in one process, the curator may draw with pyplot in another.
+    """
+    pyplot()   # the Agg backend
+    from matplotlib.figure import Figure
+    fig = Figure(figsize=(12, 5.4))
+    left, right = fig.subplots(1, 2)
     sc = draw_uncertainty(left, dataset, resolver, scenario)
     fig.colorbar(sc, ax=left, label=f'uncertainty (tau = {resolver.tau_:.3g})')
     draw_clusters(right, dataset, resolver, scenario, title='Conflicts and coverage')
@@ -158,7 +164,6 @@ def plot_feedback(path, dataset, resolver, feedback, scenario=None):
     path = Path(path)
     tmp = path.with_name(path.stem + '.tmp' + path.suffix)
     fig.savefig(tmp, dpi=90)
-    plt.close(fig)
     tmp.replace(path)
     return path
 
