@@ -10,7 +10,8 @@ this process receives on ``/coach/status``:
 
 - the first update that counts it (a warm update, or from scratch for the first bag): the
   latency the issue's target (2 s for a session of 10 demonstrations) is about;
-- the confirmed update (the fit from scratch, the curator's decision on the same bags).
+- the confirmed update (the fit from scratch, the curator's decision on the same bags), and
+  whether the first update's decision was already the same (votes, tie, who loses a branch).
 
 By default the next bag comes once the coach is idle (the confirmation made and the picture
 drawn); ``--period S`` moves one every S s instead, as a fast teacher would, so that a bag can
@@ -92,6 +93,7 @@ def main(argv=None):
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
+    from umanip_ros.core.curation.feedback import disagreements
     from umanip_ros.core.evaluation.experiment import write_demonstration_bags
     from umanip_ros.core.task.scenario import load_scenario
     from umanip_ros.core.teleop.teacher import generate_demonstrations
@@ -147,7 +149,9 @@ def main(argv=None):
                 while not Path(done['picture']).exists() and time.monotonic() < deadline:
                     time.sleep(0.01)
             rows.append(first_t - t)
-            print(f'{line}; confirmed after {done_t - t:5.2f} s; '
+            same = 'the same decision' if not disagreements(first['conflicts'],
+                                                            done['conflicts']) else 'differs'
+            print(f'{line}; confirmed after {done_t - t:5.2f} s ({same}); '
                   f'load {os.getloadavg()[0]:.2f}', flush=True)
         last_t, last = statuses.first(
             lambda s: s['demonstrations'] == len(bags) and s['confirmed'], moved[-1])
