@@ -8,8 +8,8 @@ an unreadable one reported once and skipped) and runs the curator's own detectio
 demonstrations so far:
 
 - **a warm update** as soon as a bag appears or goes: :class:`ConflictResolver` with
-  ``warm_start``, whose first pass starts from the previous update's networks with a third of
-  the training steps.  It is what makes the answer come within seconds, and it may decide a
+  ``warm_start``, whose every pass starts from the previous networks with a sixth of the
+  training steps (its ``warm_steps``).  It is what makes the answer come within seconds, and it may decide a
   borderline cluster differently from a fit from scratch (the networks differ, so a sample near
   tau may fall on the other side);
 - **a confirming fit from scratch** as soon as no new bag is waiting: the curator's exact
