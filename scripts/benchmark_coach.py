@@ -133,7 +133,8 @@ def main(argv=None):
             t = time.monotonic()
             os.rename(bag, session / bag.name)
             moved.append(t)
-            first_t, first = statuses.first(lambda s, k=k: s['demonstrations'] == k, t)
+            # Counted in bags: a bag may hold several demonstrations (split at gaps).
+            first_t, first = statuses.first(lambda s, k=k: len(s['bags']) == k, t)
             line = (f'demonstration {k:2d}: first update after {first_t - t:5.2f} s '
                     f'({first["fit"]}, fit {first["fit_s"]:.2f} s, '
                     f'{len(first["conflicts"])} conflict(s))')
@@ -143,7 +144,7 @@ def main(argv=None):
                 time.sleep(max(0.0, t + args.period - time.monotonic()))
                 continue
             done_t, done = statuses.first(
-                lambda s, k=k: s['demonstrations'] == k and s['confirmed'], t)
+                lambda s, k=k: len(s['bags']) == k and s['confirmed'], t)
             if done.get('picture'):
                 deadline = time.monotonic() + TIMEOUT_S
                 while not Path(done['picture']).exists() and time.monotonic() < deadline:
@@ -154,7 +155,7 @@ def main(argv=None):
             print(f'{line}; confirmed after {done_t - t:5.2f} s ({same}); '
                   f'load {os.getloadavg()[0]:.2f}', flush=True)
         last_t, last = statuses.first(
-            lambda s: s['demonstrations'] == len(bags) and s['confirmed'], moved[-1])
+            lambda s: len(s['bags']) == len(bags) and s['confirmed'], moved[-1])
         print(f'last report ({last["fit"]}, {last_t - moved[-1]:.2f} s after the last bag): '
               f'{last["summary"]}')
         rows.sort()

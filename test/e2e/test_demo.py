@@ -91,7 +91,7 @@ def test_shortened_demo(tmp_path, mode):
     assert isinstance(entry['clusters'], int) and isinstance(entry['removed'], int)
     assert 0 <= entry['removed'] < entry['samples']
     coach = entry['coach']
-    assert coach['demonstrations'] == DEMOS and coach['confirmed'], coach
+    assert len(coach['bags']) == DEMOS and coach['confirmed'], coach
     assert coach['agrees_with_curator'] and coach['disagreements'] == []
     assert set(entry['policies']) == set(POLICIES)
     for name, r in entry['policies'].items():

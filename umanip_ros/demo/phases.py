@@ -27,8 +27,9 @@ from umanip_ros.demo.graph import CALL_TIMEOUT_S, Graph, START_TIMEOUT_S
 
 SETTLE_TOLERANCE_M = 0.005
 #: Wall time the demo waits, after the curation, for the coach's confirmed report of every bag.
-#: The coach runs at lowered priority beside the recording and the training, so it may lag.
-COACH_WAIT_S = 120.0
+#: The coach runs at lowered priority beside the recording and the training, so it may lag; the
+#: demo then takes its latest report and says so.
+COACH_WAIT_S = 60.0
 
 
 def _wait(predicate, timeout_s, what, graph, poll_s=0.05):
@@ -115,18 +116,20 @@ def record_and_curate(scenario, out, n_demos, params, opts, log, progress):
 
 def _coach_report(w, graph, n_bags, tag, log):
     """The coach's confirmed report of all ``n_bags`` bags (its latest one after
-    :data:`COACH_WAIT_S`, said so), logged."""
+    :data:`COACH_WAIT_S`, said so), logged.  Counted in bags: a bag may hold several
+    demonstrations (``bag_reader.read_dataset`` splits at gaps), for the coach as for the
+    curator."""
     def confirmed():
         with w.lock:
             st = dict(w.coach)
-        return st if st.get('demonstrations') == n_bags and st.get('confirmed') else None
+        return st if len(st.get('bags', [])) == n_bags and st.get('confirmed') else None
     try:
         status = _wait(confirmed, COACH_WAIT_S, f'{tag} the coach', graph)
     except UmanipError as err:
         with w.lock:
             status = dict(w.coach)
         log(f'{tag} coach: no confirmed report of {n_bags} bags ({err}); its latest: '
-            f'{status.get("demonstrations")} demonstration(s), {status.get("fit") or "none"}')
+            f'{len(status.get("bags", []))} bag(s), {status.get("fit") or "no fit"}')
     log(f'{tag} coach: {status.get("summary", "no report")}')
     for hint in status.get('coverage', []):
         log(f'{tag} coach: {hint["text"]}')

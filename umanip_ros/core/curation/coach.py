@@ -9,9 +9,9 @@ demonstrations so far:
 
 - **a warm update** as soon as a bag appears or goes: :class:`ConflictResolver` with
   ``warm_start``, whose every pass starts from the previous networks with a sixth of the
-  training steps (its ``warm_steps``).  It is what makes the answer come within seconds, and it may decide a
-  borderline cluster differently from a fit from scratch (the networks differ, so a sample near
-  tau may fall on the other side);
+  training steps (its ``warm_steps``).  It is what makes the answer come within seconds, and it
+  may decide a borderline cluster differently from a fit from scratch (the networks differ, so
+  a sample near tau may fall on the other side);
 - **a confirming fit from scratch** as soon as no new bag is waiting: the curator's exact
   computation on the same bags (the same parameters, seeds and data), so the coach's last
   report is the curator's decision.  It gives way to the next demonstration: when a bag

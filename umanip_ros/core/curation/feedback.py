@@ -510,7 +510,7 @@ def coach_entry(status, clusters):
     ``clusters`` on the same bags: its summary, conflicts, hints, and whether the two agree
     (:func:`disagreements`)."""
     differ = disagreements(status.get('conflicts', []), clusters)
-    keys = ('demonstrations', 'fit', 'confirmed', 'summary', 'conflicts', 'coverage',
+    keys = ('bags', 'demonstrations', 'fit', 'confirmed', 'summary', 'conflicts', 'coverage',
             'would_lose_a_branch', 'skipped')
     return {**{k: status.get(k) for k in keys}, 'agrees_with_curator': not differ,
             'disagreements': differ}
