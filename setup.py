@@ -16,7 +16,7 @@ PACKAGE = 'umanip_ros'
 
 # One line per executable: '<name> = <module>:<function>'.  Add new ones here only.
 CONSOLE_SCRIPTS = [
-    'umanip = umanip_ros.cli:main',
+    'umanip = umanip_ros.cli:run',
     'iiwa_sim = umanip_ros.nodes.iiwa_sim:main',
     'ee_pose = umanip_ros.nodes.ee_pose:main',
     'scripted_teacher = umanip_ros.nodes.scripted_teacher:main',

@@ -6,7 +6,10 @@ in the input print one line naming the file or parameter and exit with status 1.
 """
 
 import argparse
+import atexit
+import os
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -71,7 +74,7 @@ def cmd_curate(args):
     from umanip_ros.core.curation.pipeline import curate
     summary = curate(args.inputs, args.out, _params(args), progress=ProgressPrinter(), log=log,
                      source=_source(args), train_raw=not args.no_raw_policy,
-                     plots=not args.no_plots)
+                     plots=not args.no_plots, jobs=args.jobs)
     c = summary['counts']
     log(f'{c["resolved"]} conflict(s) resolved, {c["unresolved"]} unresolved; removed '
         f'{c["removed"]} of {c["samples"]} samples in {summary["durations"]["total_s"]:.1f} s')
@@ -194,6 +197,9 @@ def build_parser():
     p.add_argument('--no-raw-policy', action='store_true',
                    help='do not train the comparison policy on all the data')
     p.add_argument('--no-plots', action='store_true', help='draw no figures')
+    p.add_argument('--jobs', type=int, choices=(1, 2), default=2,
+                   help='2: train the comparison policy and draw the figures in a second '
+                        'process, beside the curation (default); 1: all in this one')
     curation_options(p)
     topic_options(p)
     p.set_defaults(func=cmd_curate)
@@ -264,5 +270,37 @@ def main(argv=None):
         return 130
 
 
+def run():
+    """The ``umanip`` executable: :func:`main`, then an exit that skips the interpreter's
+    teardown.
+
+    Tearing down the modules of torch, scikit-learn and matplotlib takes the interpreter most of
+    a second after the job is done; the operating system frees the same memory at once.  What a
+    normal exit does that matters still happens first: the threads that are not daemons are
+    joined, the ``atexit`` handlers run (logging, multiprocessing, temporary folders) and the
+    standard streams are flushed.  Every file the job writes is closed before :func:`main`
+    returns.
+    """
+    try:
+        code = main()
+    except SystemExit as err:   # argparse: --help, usage errors
+        code = err.code
+    if code is None or isinstance(code, int):
+        code = code or 0
+    else:
+        print(code, file=sys.stderr)
+        code = 1
+    for thread in threading.enumerate():    # as a normal exit does, before atexit
+        if thread is not threading.current_thread() and not thread.daemon:
+            thread.join()
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            code = code or 1    # a closed pipe: what the interpreter would report, too
+    os._exit(code)
+
+
 if __name__ == '__main__':
-    sys.exit(main())
+    run()
