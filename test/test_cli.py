@@ -1,6 +1,9 @@
-"""The ``umanip`` command line: one line and status 1 for a bad input, generate and curate."""
+"""The ``umanip`` command line: one line and status 1 for a bad input, generate and curate, and
+the executable's exit."""
 
 import json
+import subprocess
+import sys
 from dataclasses import replace
 
 import pytest
@@ -96,3 +99,28 @@ def test_cli_demo_refuses_a_3d_scenario_before_it_starts(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith('umanip: error:') and 'the ROS demo' in err and 'is 3-D' in err
     assert not (tmp_path / 'd').exists()
+
+
+@pytest.mark.parametrize('args, status, stream, text', [
+    (['scenarios'], 0, 'stdout', 'one_obstacle'),
+    (['curate', 'nope', '--out', 'o'], 1, 'stderr', 'umanip: error:'),
+    (['--help'], 0, 'stdout', 'usage: umanip'),
+    ([], 2, 'stderr', 'usage: umanip'),
+])
+def test_the_executable_exits_with_the_status_after_the_exit_handlers(
+        tmp_path, args, status, stream, text):
+    """``cli.run`` skips the interpreter's teardown, not what a normal exit does: the atexit
+    handlers run, the piped output is complete, the status is main's (argparse's for usage)."""
+    marker = tmp_path / 'atexit'
+    code = ('import atexit, sys\n'
+            'from umanip_ros import cli\n'
+            f'atexit.register(lambda: open({str(marker)!r}, "w").write("ran"))\n'
+            f'sys.argv = ["umanip", *{args!r}]\n'
+            'cli.run()\n'
+            'raise SystemExit("run returned")\n')
+    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          cwd=tmp_path, timeout=120)
+    assert done.returncode == status, done.stderr
+    assert text in getattr(done, stream)
+    assert 'run returned' not in done.stderr
+    assert marker.read_text() == 'ran'
