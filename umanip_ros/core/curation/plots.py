@@ -12,6 +12,9 @@ import textwrap
 import numpy as np
 from sklearn.neighbors import KernelDensity
 
+#: The file of :func:`plot_vector_fields` in a curation's output folder.
+VECTOR_FIELD = 'vector_field.png'
+
 
 def pyplot():
     """matplotlib.pyplot on the off-screen Agg backend."""
@@ -62,6 +65,12 @@ def _axes(ax, dataset, title):
     ax.set_aspect('equal', adjustable='datalim')
 
 
+def _margins(fig, left=0.15):
+    """Fixed margins that fit the labels of these figures' sizes and fonts: ``tight_layout``
+    measures every label instead, which costs more than drawing the figure."""
+    fig.subplots_adjust(left=left, right=0.97, bottom=0.1, top=0.93, wspace=0.2)
+
+
 def _xy(states):
     return states[:, 0], states[:, 1] if states.shape[1] > 1 else np.zeros(len(states))
 
@@ -110,7 +119,7 @@ def plot_uncertainty(path, dataset, resolver, scenario=None):
     fig, ax = plt.subplots(figsize=(6, 5))
     sc = draw_uncertainty(ax, dataset, resolver, scenario)
     fig.colorbar(sc, ax=ax, label=f'uncertainty (tau = {resolver.tau_:.3g})')
-    fig.tight_layout()
+    _margins(fig)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
@@ -122,7 +131,7 @@ def plot_clusters(path, dataset, resolver, scenario=None):
     fig, ax = plt.subplots(figsize=(6, 5))
     draw_clusters(ax, dataset, resolver, scenario)
     ax.legend(fontsize=7, loc='best')
-    fig.tight_layout()
+    _margins(fig)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
@@ -206,7 +215,7 @@ def plot_cluster_density(path, dataset, resolver, cluster):
     tie = ' (a tie)' if cluster.tie else ''
     ax.set_title(f'Action density of cluster {cluster.label}: {cluster.n_choices} choices{tie}')
     ax.legend(fontsize=7, loc='upper right')
-    fig.tight_layout()
+    _margins(fig)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
@@ -232,20 +241,27 @@ def plot_vector_fields(path, dataset, policies, keep, scenario=None, names=('raw
         ax.quiver(gx, gy, v[:, 0].reshape(gx.shape), v[:, 1].reshape(gx.shape),
                   np.hypot(v[:, 0], v[:, 1]).reshape(gx.shape), cmap='viridis')
         _axes(ax, dataset, f'BC policy on the {name} demonstrations')
-    fig.tight_layout()
+    _margins(fig, left=0.15 / len(names))
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
 
 
-def plot_all(out_dir, dataset, resolver, policies, scenario=None):
-    """Write every plot of a curation into ``out_dir``; returns their paths."""
+def plot_curation(out_dir, dataset, resolver, scenario=None):
+    """Write the figures of the curation itself into ``out_dir`` (uncertainty, clusters and the
+    density of each decided cluster); returns their paths."""
     out = Path(out_dir)
     paths = [plot_uncertainty(out / 'uncertainty.png', dataset, resolver, scenario),
              plot_clusters(out / 'clusters.png', dataset, resolver, scenario)]
     for c in resolver.resolved_ + resolver.unresolved_:
         paths.append(plot_cluster_density(out / f'density_cluster_{c.label}.png', dataset,
                                           resolver, c))
-    paths.append(plot_vector_fields(out / 'vector_field.png', dataset, policies,
-                                    resolver.keep_, scenario))
     return paths
+
+
+def plot_all(out_dir, dataset, resolver, policies, scenario=None):
+    """Write every figure of a curation into ``out_dir``, the policies' vector fields last;
+    returns their paths."""
+    return [*plot_curation(out_dir, dataset, resolver, scenario),
+            plot_vector_fields(Path(out_dir) / VECTOR_FIELD, dataset, policies, resolver.keep_,
+                               scenario)]
