@@ -4,7 +4,7 @@ The core is layered (a module imports its own folder or lower layers only, lazy 
 functions too; the base modules of layer 0 may use each other), so that nothing low depends on
 anything high:
 
-    0  errors, paths, checks, files, pacing      (umanip_ros.core.<module>)
+    0  errors, paths, checks, files, pacing, forked   (umanip_ros.core.<module>)
     1  data, task
     2  policy, robot
     3  curation, teleop
@@ -24,7 +24,7 @@ PACKAGE = REPO / 'umanip_ros'
 CORE = PACKAGE / 'core'
 LAYERS = {'data': 1, 'task': 1, 'policy': 2, 'robot': 2, 'curation': 3, 'teleop': 3,
           'evaluation': 4}
-BASE_MODULES = {'errors', 'paths', 'checks', 'files', 'pacing'}
+BASE_MODULES = {'errors', 'paths', 'checks', 'files', 'pacing', 'forked'}
 NODE_FILE_LINES = 150
 
 
