@@ -8,8 +8,9 @@ samples each, conflicting near the start), so the numbers include real conflict 
 KDE, removal (all passes of the default variant) and retraining the BC policy on what is kept.
 Further rows: the whole ``umanip curate`` command on 10 demonstrations from bags on disk, as a
 user runs it (a new process: start-up, imports, reading, curating, writing the curated bags,
-both policies, plots, report), by wall clock and CPU time, and the same with ``--no-plots
---no-raw-policy``; one more demonstration added to a curated session
+both policies, plots, report), by wall clock and CPU time (its forked second process
+included), the median of three runs; the same with ``--jobs 1`` (everything in one process) and
+with ``--no-plots --no-raw-policy``; one more demonstration added to a curated session
 with ``warm_start`` (what the live feedback of the coach pays per demonstration); and the
 inference time of one policy step.
 
@@ -63,22 +64,30 @@ def children_cpu():
     return usage.ru_utime + usage.ru_stime
 
 
-def run_pipeline(*options):
+def run_pipeline(*options, repeats=3):
+    """``umanip curate`` on the same 10 bags ``repeats`` times, each into a new folder: the
+    median run's figures, and every run's wall clock."""
     from umanip_ros.core.evaluation.experiment import write_demonstration_bags
     from umanip_ros.core.task.scenario import load_scenario
     from umanip_ros.core.teleop.teacher import generate_demonstrations
     scenario = load_scenario('one_obstacle')
+    runs = []
     with tempfile.TemporaryDirectory() as tmp:
-        session, out = os.path.join(tmp, 'session'), os.path.join(tmp, 'out')
+        session = os.path.join(tmp, 'session')
         write_demonstration_bags(generate_demonstrations(scenario, n=10), scenario, session)
-        t0, c0 = time.perf_counter(), children_cpu()
-        subprocess.run([sys.executable, '-m', 'umanip_ros.cli', 'curate', session, '--out', out,
-                        *options], check=True, capture_output=True)
-        total, cpu = time.perf_counter() - t0, children_cpu() - c0
-        with open(os.path.join(out, 'report.json')) as f:
-            report = json.load(f)
+        for k in range(repeats):
+            out = os.path.join(tmp, f'out{k}')
+            t0, c0 = time.perf_counter(), children_cpu()
+            subprocess.run([sys.executable, '-m', 'umanip_ros.cli', 'curate', session, '--out',
+                            out, *options], check=True, capture_output=True)
+            total, cpu = time.perf_counter() - t0, children_cpu() - c0
+            with open(os.path.join(out, 'report.json')) as f:
+                report = json.load(f)
+            runs.append((total, cpu, report))
+    total, cpu, report = sorted(runs, key=lambda run: run[0])[len(runs) // 2]
     return {'samples': report['counts']['samples'], 'options': list(options),
-            'wall_s': round(total, 2), 'cpu_s': round(cpu, 2),
+            'jobs': report['jobs'], 'wall_s': round(total, 2), 'cpu_s': round(cpu, 2),
+            'walls_s': [round(run[0], 2) for run in runs],
             'durations': {k: round(v, 2) for k, v in report['durations'].items()}}
 
 
@@ -120,6 +129,7 @@ def child(kind, arg):
     result = {'size': lambda: run_size(int(arg), 'consistent'),
               'paper': lambda: run_size(int(arg), 'paper'),
               'pipeline': run_pipeline,
+              'pipeline_one_process': lambda: run_pipeline('--jobs', '1'),
               'pipeline_lean': lambda: run_pipeline('--no-plots', '--no-raw-policy'),
               'warm': run_warm, 'latency': latency}[kind]()
     print(json.dumps(result))
@@ -152,11 +162,12 @@ def main():
         print(f'{r["samples"]:>9d} {r["demonstrations"]:>6d} {r["resolve_s"]:>10.2f} '
               f'{r["retrain_s"]:>10.2f} {r["total_s"]:>8.2f} {r["cpu_s"]:>6.2f} '
               f'{r["peak_mb"]:>8d} {r["conflict_clusters"]:>8d} {r["removed"]:>8d}', flush=True)
-    for kind in ('pipeline', 'pipeline_lean'):
+    for kind in ('pipeline', 'pipeline_one_process', 'pipeline_lean'):
         r = spawn(kind)
         results[kind + '_10_demos'] = r
         print(f'\numanip curate {" ".join(r["options"])} on 10 demonstrations from bags '
-              f'({r["samples"]} samples), a new process: {r["wall_s"]:.2f} s wall clock, '
+              f'({r["samples"]} samples), a new process, {r["jobs"]} process(es) at work, median '
+              f'of {len(r["walls_s"])} runs {r["walls_s"]}: {r["wall_s"]:.2f} s wall clock, '
               f'{r["cpu_s"]:.2f} s CPU; stages (wall): {r["durations"]}', flush=True)
     r = spawn('warm')
     results['warm_start'] = r

@@ -2,9 +2,13 @@
 
 import hashlib
 import json
+import subprocess
+import sys
+import threading
 
 import numpy as np
 import pytest
+from safetensors.numpy import load_file
 
 from umanip_ros.core.curation.params import CurationParams
 from umanip_ros.core.curation.pipeline import curate
@@ -65,3 +69,51 @@ def test_curate_refuses_to_write_into_its_input_or_a_full_folder(session, tmp_pa
     (full / 'x').write_text('x')
     with pytest.raises(ConfigError, match='not empty'):
         curate([session], full, CurationParams(**SMALL))
+
+
+def test_two_processes_give_the_outputs_of_one(session, tmp_path):
+    """``jobs=2`` (the comparison policy and the figures in a forked child) writes what
+    ``jobs=1`` writes.  It runs in a fresh interpreter, which has one thread, so that the fork
+    happens whatever threads earlier tests left in this one."""
+    one = curate([session], tmp_path / 'one', CurationParams(**SMALL), jobs=1)
+    code = ('import json, sys\n'
+            'from umanip_ros.core.curation.params import CurationParams\n'
+            'from umanip_ros.core.curation.pipeline import curate\n'
+            f'summary = curate([{str(session)!r}], {str(tmp_path / "two")!r}, '
+            f'CurationParams(**{SMALL!r}), jobs=2, log=print)\n')
+    run = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert 'second process' in run.stdout
+    two = json.loads((tmp_path / 'two' / 'report.json').read_text())
+    assert (one['jobs'], two['jobs']) == (1, 2)
+    assert set(one['durations']) == set(two['durations'])
+    for summary in (one, two):
+        for key in ('durations', 'outputs', 'jobs'):
+            summary.pop(key)
+    assert json.loads(json.dumps(one)) == two
+    assert ((tmp_path / 'one' / 'keep_mask.csv').read_text()
+            == (tmp_path / 'two' / 'keep_mask.csv').read_text())
+    for name in ('policy', 'policy_raw'):
+        a, b = (load_file(tmp_path / run_ / name / 'weights.safetensors')
+                for run_ in ('one', 'two'))
+        assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
+    assert ({p.name for p in (tmp_path / 'one').glob('*.png')}
+            == {p.name for p in (tmp_path / 'two').glob('*.png')})
+    assert _hashes(tmp_path / 'one' / 'bags') == _hashes(tmp_path / 'two' / 'bags')
+
+
+def test_two_processes_where_a_fork_is_unsafe_run_in_one(session, tmp_path):
+    stop = threading.Event()
+    thread = threading.Thread(target=stop.wait)
+    thread.start()
+    lines = []
+    try:
+        summary = curate([session], tmp_path / 'out', CurationParams(**SMALL), jobs=2,
+                         log=lines.append)
+    finally:
+        stop.set()
+        thread.join()
+    assert summary['jobs'] == 1
+    assert any('running in one process' in line for line in lines)
+    assert (tmp_path / 'out' / 'vector_field.png').is_file()

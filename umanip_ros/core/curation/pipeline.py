@@ -12,6 +12,7 @@ It reads its inputs and never writes next to them; everything goes under ``out_d
       *.png               uncertainty, clusters, action densities, vector fields
 """
 
+import copy
 import time
 from pathlib import Path
 
@@ -19,13 +20,15 @@ from umanip_ros.core.curation import report
 from umanip_ros.core.curation.params import CurationParams
 from umanip_ros.core.curation.resolver import ConflictResolver
 from umanip_ros.core.data import bag_reader, bag_writer, keep_mask
+from umanip_ros.core.errors import UmanipError
 from umanip_ros.core.files import prepare_output, refuse_outside, write_json
-from umanip_ros.core.policy import BCPolicy
+from umanip_ros.core.forked import ForkedCall, can_fork
+from umanip_ros.core.policy import BCPolicy, load_policy
 from umanip_ros.core.robot import iiwa7
 
 
 def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True, scenario=None,
-           source=None, root=None, plots=True):
+           source=None, root=None, plots=True, jobs=1):
     """Run the whole pipeline and return a summary dict (also saved in ``report.json``).
 
     Parameters
@@ -50,6 +53,12 @@ def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True,
         The sandbox: every file read or written must resolve inside this folder.
     plots : bool
         Draw the figures (a second or two of the job, most of it matplotlib's start-up).
+    jobs : int
+        2: train the comparison policy and draw the figures in forked child processes while
+        this one curates (:mod:`umanip_ros.core.forked`), on the machine's second core.  The
+        outputs are the same as with 1.  Only where :func:`forked.can_fork` allows it: a
+        process of one thread (the ``umanip`` command line, not a node) on two cores or more;
+        elsewhere the job runs in this process and logs why.
     """
     params = (params or CurationParams()).validate()
     source = source or iiwa7.bag_source()
@@ -70,58 +79,128 @@ def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True,
         refuse_outside(root, out_dir)
     out = prepare_output(out_dir, [*paths, *bags])
 
-    t = time.monotonic()
-    resolver = ConflictResolver.from_params(params, progress=progress, log=log).fit(
-        dataset.states, dataset.actions, dataset.episodes)
-    durations['resolve_s'] = time.monotonic() - t
-    keep = resolver.keep_
-    log(f'tau {resolver.tau_:.3g} (noise floor {resolver.noise_floor_:.3g}); '
-        f'{len(resolver.resolved_)} conflict(s) resolved; removed {int((~keep).sum())} '
-        f'of {len(keep)} samples')
-    for cluster in resolver.unresolved_:
-        log(f'WARNING: {cluster.summary()}')
-
-    t = time.monotonic()
-    curated_bags = bag_writer.write_curated(dataset, keep, out / 'bags', source.command_topic,
-                                            root)
-    durations['write_bags_s'] = time.monotonic() - t
-
-    t = time.monotonic()
-    policies = {'curated': BCPolicy(steps=params.policy_steps, random_state=params.random_state,
-                                    progress=_label(progress, 'policy (curated)')).fit(
-        dataset.states[keep], dataset.actions[keep],
-        state_names=dataset.state_names, action_names=dataset.action_names)}
-    policies['curated'].save(out / 'policy')
-    durations['train_policy_s'] = time.monotonic() - t
-    if train_raw:
+    side_job = None
+    if jobs > 1 and (train_raw or plots) and _may_fork(log):
+        side_job = ForkedCall(_side_job, params, dataset, out, progress, train_raw, plots,
+                              scenario, name='comparison policy and figures')
+    try:
         t = time.monotonic()
-        policies['raw'] = BCPolicy(steps=params.policy_steps, random_state=params.random_state,
-                                   progress=_label(progress, 'policy (raw)')).fit(
-            dataset.states, dataset.actions,
-            state_names=dataset.state_names, action_names=dataset.action_names)
-        policies['raw'].save(out / 'policy_raw')
-        durations['train_raw_policy_s'] = time.monotonic() - t
-    log('trained the policy on the curated data' + (' and on the raw data' if train_raw else ''))
+        resolver = ConflictResolver.from_params(params, progress=progress, log=log).fit(
+            dataset.states, dataset.actions, dataset.episodes)
+        durations['resolve_s'] = time.monotonic() - t
+        keep = resolver.keep_
+        log(f'tau {resolver.tau_:.3g} (noise floor {resolver.noise_floor_:.3g}); '
+            f'{len(resolver.resolved_)} conflict(s) resolved; removed {int((~keep).sum())} '
+            f'of {len(keep)} samples')
+        for cluster in resolver.unresolved_:
+            log(f'WARNING: {cluster.summary()}')
+        if side_job is not None and plots:
+            side_job.send(_results_of(resolver))
 
-    t = time.monotonic()
-    outputs = {'bags': [str(p) for p in curated_bags], 'policy': str(out / 'policy'),
-               'keep_mask': str(keep_mask.write_keep_mask(out / keep_mask.KEEP_MASK, dataset,
-                                                          keep))}
-    if train_raw:
-        outputs['policy_raw'] = str(out / 'policy_raw')
-    if plots:
-        from umanip_ros.core.curation.plots import plot_all
-        outputs['plots'] = [str(p) for p in plot_all(out, dataset, resolver, policies,
-                                                     scenario=scenario)]
-    else:
-        outputs['plots'] = []
-    durations['plots_s'] = time.monotonic() - t
+        policies = {}
+        policies['curated'], durations['train_policy_s'] = _fit_policy(
+            params, dataset, keep, out / 'policy', progress, 'policy (curated)')
+        if side_job is not None:
+            side_job.send(SAVED)
+        elif train_raw:
+            policies['raw'], durations['train_raw_policy_s'] = _fit_policy(
+                params, dataset, None, out / 'policy_raw', progress, 'policy (raw)')
+
+        t = time.monotonic()
+        curated_bags = bag_writer.write_curated(dataset, keep, out / 'bags',
+                                                source.command_topic, root)
+        durations['write_bags_s'] = time.monotonic() - t
+        outputs = {'bags': [str(p) for p in curated_bags], 'policy': str(out / 'policy'),
+                   'keep_mask': str(keep_mask.write_keep_mask(out / keep_mask.KEEP_MASK,
+                                                              dataset, keep)),
+                   'plots': []}
+        if train_raw:
+            outputs['policy_raw'] = str(out / 'policy_raw')
+        if side_job is not None:
+            outputs['plots'], side_durations = side_job.result()
+            durations.update(side_durations)
+        elif plots:
+            t = time.monotonic()
+            from umanip_ros.core.curation.plots import plot_all
+            outputs['plots'] = [str(p) for p in plot_all(out, dataset, resolver, policies,
+                                                         scenario=scenario)]
+            durations['plots_s'] = time.monotonic() - t
+        log('trained the policy on the curated data'
+            + (' and on the raw data' if train_raw else '')
+            + ('' if side_job is None else ' (the raw one and the figures in a second process)'))
+    finally:
+        if side_job is not None:
+            side_job.cancel()
     durations['total_s'] = time.monotonic() - t_all
     summary = report.build_report([str(b) for b in bags], params, dataset, resolver,
                                   outputs, durations)
     summary['source'] = source.topics()
+    summary['jobs'] = 1 if side_job is None else 2
     outputs['report'] = str(write_json(out / 'report.json', summary))
     return summary
+
+
+def _fit_policy(params, dataset, keep, path, progress, label):
+    """The BC policy on the samples ``keep`` selects (all with None), saved to ``path``;
+    returns it and the seconds it took."""
+    t = time.monotonic()
+    states, actions = ((dataset.states, dataset.actions) if keep is None
+                       else (dataset.states[keep], dataset.actions[keep]))
+    policy = BCPolicy(steps=params.policy_steps, random_state=params.random_state,
+                      progress=_label(progress, label)).fit(
+        states, actions, state_names=dataset.state_names, action_names=dataset.action_names)
+    policy.save(path)
+    return policy, time.monotonic() - t
+
+
+def _may_fork(log):
+    if can_fork():
+        return True
+    log('running in one process: a second one is forked only from a process of one thread on '
+        'a machine of two cores or more')
+    return False
+
+
+#: What the parent sends the side job once the curated policy is saved.
+SAVED = 'policy saved'
+
+
+def _results_of(resolver):
+    """A copy of a fitted resolver that pickles quickly: what the figures read, without its
+    callbacks and networks."""
+    results = copy.copy(resolver)
+    results.progress = results.log = results.network_ = None
+    return results
+
+
+def _side_job(inbox, params, dataset, out, progress, train_raw, plots, scenario):
+    """The second process of ``curate(jobs=2)``: the comparison policy, then matplotlib's
+    start-up while the parent curates, the figures of the curation once the parent sends its
+    results, and the vector fields once it has saved the curated policy."""
+    durations = {}
+    if train_raw:
+        _, durations['train_raw_policy_s'] = _fit_policy(
+            params, dataset, None, out / 'policy_raw', progress, 'policy (raw)')
+    if not plots:
+        return [], durations
+    t = time.monotonic()
+    from umanip_ros.core.curation import plots as figures
+    figures.pyplot()
+    busy = time.monotonic() - t
+    resolver = inbox.get()
+    t = time.monotonic()
+    paths = figures.plot_curation(out, dataset, resolver, scenario)
+    busy += time.monotonic() - t
+    if inbox.get() != SAVED:
+        raise UmanipError('the curation sent the figures something they did not expect')
+    t = time.monotonic()
+    policies = {'curated': load_policy(out / 'policy')}
+    if train_raw:
+        policies['raw'] = load_policy(out / 'policy_raw')
+    paths.append(figures.plot_vector_fields(out / figures.VECTOR_FIELD, dataset, policies,
+                                            resolver.keep_, scenario))
+    durations['plots_s'] = busy + time.monotonic() - t
+    return [str(p) for p in paths], durations
 
 
 def _label(progress, label):
