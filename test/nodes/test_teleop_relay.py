@@ -429,3 +429,23 @@ def test_ctrl_c_pressed_again_while_closing_still_exits_0_with_the_bag_closed(
     assert 'Traceback' not in log, log
     assert [b.name for b in bag_reader.find_bags(out / 'impatient')] == ['demo_000']
     assert len(bag_reader.read_bag(out / 'impatient' / 'demo_000').poses) == 15
+
+
+def test_poses_travel_as_bytes_and_others_are_read_and_recorded_in_plain_cdr(relay_graph,
+                                                                             tmp_path):
+    """A pose is read from its bytes and recorded as received; bytes the relay's own reading
+    does not take (here, encapsulation options it does not know) go through rclpy's
+    deserializer for the hold and are recorded serialized again, in plain CDR."""
+    graph, relay, probe = relay_graph()
+    assert probe.call('start_demo').success
+    plain = serialize_message(convert.array_to_pose([0.5, 0.0, 0.3, *TOOL_DOWN_QUAT], 1))
+    optioned = b'\x00\x01\x00\x01' + serialize_message(
+        convert.array_to_pose([0.6, 0.0, 0.3, *TOOL_DOWN_QUAT], 2))[4:]
+    for data in (plain, optioned):
+        relay._pose_callback(True)(data)    # the hold's subscription
+        relay._pose_callback(False)(data)   # the recording's
+    assert relay.stats['bad_poses'] == 0 and relay.stats['poses'] == 2
+    assert relay._relay.sender.rotation is not None
+    assert probe.call('stop_demo').success
+    streams = bag_reader.read_bag(tmp_path / 's' / 'demo_000')
+    np.testing.assert_allclose(streams.poses[:, 0], [0.5, 0.6])

@@ -12,15 +12,13 @@ from geometry_msgs.msg import PoseStamped, Twist
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import Joy
 from std_srvs.srv import Trigger
 
 from umanip_ros.core import checks
-from umanip_ros.core.data.cdr import twist_from_cdr, twist_to_cdr
+from umanip_ros.core.data.cdr import twist_to_cdr
 from umanip_ros.core.data.schema import (
     BASE_FRAME, COMMAND_TOPIC, EE_FRAME, POSE_TOPIC, SPACENAV_JOY_TOPIC, SPACENAV_TWIST_TOPIC)
-from umanip_ros.core.errors import DataError
 from umanip_ros.core.robot.control import ZERO_REASONS
 from umanip_ros.core.teleop.relay import PARAMETERS as RELAY_PARAMETERS, relay_from_parameters
 from umanip_ros.nodes import convert, qos
@@ -62,12 +60,14 @@ class TeleopRelay(Node):
             offered_qos=lambda: qos.offered_qos(self, (COMMAND_TOPIC, POSE_TOPIC)))
         self._relay.hand_over(p['command_owner'])
         refuse_bad_updates(self, {'command_owner': self._relay.hand_over})
-        # Inputs, poses and ticks in a thread of their own, the input as bytes: six doubles
-        # unpacked, no message object (core/data/cdr.py); the executor has buttons and services.
+        # Inputs, poses and ticks in a thread of their own, inputs and poses as bytes: their
+        # numbers unpacked, no message object (core/data/cdr.py), a pose recorded as received;
+        # the executor has buttons and services.
         self._input = InputThread(self, name='relay-input')
         self._input.subscribe(Twist, SPACENAV_TWIST_TOPIC, self._on_twist, INPUT_QOS, raw=True)
         for feedback, profile in ((True, FEEDBACK_QOS), (False, POSE_QOS)):
-            self._input.subscribe(PoseStamped, POSE_TOPIC, self._pose_callback(feedback), profile)
+            self._input.subscribe(PoseStamped, POSE_TOPIC, self._pose_callback(feedback), profile,
+                                  raw=True)
         self._input.timer(period, self._on_timer)
         self.create_subscription(Joy, SPACENAV_JOY_TOPIC, self._on_joy, 10,
                                  callback_group=relay_group)
@@ -93,11 +93,7 @@ class TeleopRelay(Node):
             self.get_logger().warning(f'{topic}: {problem}', throttle_duration_sec=WARN_THROTTLE_S)
 
     def _on_twist(self, data):
-        try:
-            twist6 = twist_from_cdr(data)
-        except DataError:   # another encapsulation: the general deserializer
-            twist6 = convert.twist_to_array(deserialize_message(data, Twist))
-        self._warn(SPACENAV_TWIST_TOPIC, self._relay.input(twist6))
+        self._warn(SPACENAV_TWIST_TOPIC, self._relay.input(convert.twist_from_bytes(data)))
 
     def _on_timer(self):
         if self._relay.tick():
@@ -107,9 +103,8 @@ class TeleopRelay(Node):
             self._warn(POSE_TOPIC, f'{ZERO_REASONS[self._relay.status]}: sending zero')
 
     def _pose_callback(self, feedback):   # the hold's latest pose, or every pose for the bag
-        return lambda msg: self._warn(POSE_TOPIC, self._relay.pose(
-            convert.pose_to_array(msg), msg.header.frame_id, lambda: serialize_message(msg),
-            feedback=feedback, record=not feedback))
+        return lambda data: self._warn(POSE_TOPIC, self._relay.pose(
+            *convert.pose_stamped_from_bytes(data), feedback=feedback, record=not feedback))
 
     def _on_joy(self, msg):
         done = self._relay.buttons(msg.buttons)

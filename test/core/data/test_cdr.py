@@ -42,3 +42,46 @@ def test_big_endian_and_plain_xcdr2_are_read_too(header):
 def test_anything_else_is_refused_for_the_general_deserializer(data):
     with pytest.raises(DataError, match='not a plain CDR Twist'):
         cdr.twist_from_cdr(data)
+
+
+def _pose_cdr(frame_id, v, little_endian=True):
+    ts = typestore()
+    t = ts.types
+    stamp = t['builtin_interfaces/msg/Time'](sec=12, nanosec=34)
+    position = t['geometry_msgs/msg/Point'](x=v[0], y=v[1], z=v[2])
+    orientation = t['geometry_msgs/msg/Quaternion'](x=v[3], y=v[4], z=v[5], w=v[6])
+    msg = t['geometry_msgs/msg/PoseStamped'](
+        header=t['std_msgs/msg/Header'](stamp=stamp, frame_id=frame_id),
+        pose=t['geometry_msgs/msg/Pose'](position=position, orientation=orientation))
+    return bytes(ts.serialize_cdr(msg, 'geometry_msgs/msg/PoseStamped',
+                                  little_endian=little_endian))
+
+
+POSE = (0.5, -0.25, 0.3, 0.0, 1.0, 0.0, 1e-300)
+
+
+@pytest.mark.parametrize('frame_id', ['', 'a', 'lbr_link_0', 'lbr_link_0x', 'abcdefgh', 'é1'])
+@pytest.mark.parametrize('little_endian', [True, False])
+def test_a_pose_is_read_from_the_bytes_rosbags_writes_whatever_the_frame_ids_padding(
+        frame_id, little_endian):
+    data = _pose_cdr(frame_id, POSE, little_endian)
+    assert cdr.pose_stamped_from_cdr(data) == (frame_id, POSE)
+
+
+def test_a_pose_in_plain_xcdr2_is_read_with_its_4_byte_alignment():
+    body = struct.pack('<iII', 12, 34, 2) + b'a\0'      # 14 bytes: the pose starts at 16
+    data = cdr.CDR2_LE + body + b'\0' * 2 + struct.pack('<7d', *POSE)
+    assert cdr.pose_stamped_from_cdr(data) == ('a', POSE)
+    body = struct.pack('<iII', 12, 34, 4) + b'abc\0'    # 16 bytes: 4-aligned, 8-aligned too
+    assert cdr.pose_stamped_from_cdr(cdr.CDR2_LE + body + struct.pack('<7d', *POSE))[1] == POSE
+
+
+@pytest.mark.parametrize('data', [
+    b'', b'\x00\x03\x00\x00' + b'\0' * 80,                  # a parameter list
+    _pose_cdr('lbr_link_0', POSE)[:-1],                     # cut short
+    b'\x00\x01\x00\x00' + struct.pack('<iII', 0, 0, 1000) + b'\0' * 64,    # frame id too long
+    b'\x00\x01\x00\x00' + struct.pack('<iII', 0, 0, 3) + b'abc' + b'\0' * 61,  # no NUL
+    b'\x00\x01\x00\x00' + struct.pack('<iII', 0, 0, 3) + b'\xff\xfe\0' + b'\0' * 61])
+def test_anything_but_a_plain_pose_is_refused_for_the_general_deserializer(data):
+    with pytest.raises(DataError, match='not a plain CDR PoseStamped'):
+        cdr.pose_stamped_from_cdr(data)

@@ -1,10 +1,15 @@
-"""The command's wire format: a ``geometry_msgs/msg/Twist`` as CDR bytes, packed directly.
+"""The relay's wire formats: a ``geometry_msgs/msg/Twist`` and a ``PoseStamped`` as CDR bytes.
 
 A Twist is six float64 (``linear.x y z``, ``angular.x y z``) after the 4-byte CDR encapsulation
 header, with no padding (each double falls on an 8-byte boundary of the body).  The relay reads
 every space-mouse input and sends and records every command in this form, at 1 kHz: packing the
 six numbers costs a small part of what a message object and rclpy's or rosbags' serializer
 cost.  The bytes are exactly what rclpy and rosbags produce for the same message (tested).
+
+A PoseStamped is the header (``stamp.sec`` int32, ``stamp.nanosec`` uint32, ``frame_id`` as a
+uint32 length with the closing NUL, then its bytes) and seven float64 (``position``,
+``orientation``) from the next 8-byte boundary of the body (4-byte in XCDR2).  The relay reads
+the frame and the seven numbers of every pose from the bytes and records the bytes as received.
 """
 
 import struct
@@ -18,6 +23,9 @@ CDR_BE = b'\x00\x00\x00\x00'
 CDR2_LE = b'\x00\x07\x00\x00'
 CDR2_BE = b'\x00\x06\x00\x00'
 _LITTLE, _BIG = struct.Struct('<6d'), struct.Struct('>6d')
+#: Per encapsulation: the byte order and the alignment of a double in the body.
+_LAYOUT = {CDR_LE: ('<', 8), CDR_BE: ('>', 8), CDR2_LE: ('<', 4), CDR2_BE: ('>', 4)}
+_POSE = {order: (struct.Struct(order + 'I'), struct.Struct(order + '7d')) for order in '<>'}
 _TWIST = {CDR_LE: _LITTLE, CDR2_LE: _LITTLE, CDR_BE: _BIG, CDR2_BE: _BIG}
 #: Bytes of a Twist: the header and the six doubles.
 TWIST_CDR_SIZE = len(CDR_LE) + _TWIST[CDR_LE].size
@@ -43,3 +51,33 @@ def twist_from_cdr(data):
         raise DataError(f'not a plain CDR Twist: {len(data)} bytes with encapsulation '
                         f'{bytes(data[:4]).hex()}')
     return packer.unpack_from(data, len(CDR_LE))
+
+
+def pose_stamped_from_cdr(data):
+    """``(frame_id, (x, y, z, qx, qy, qz, qw))`` of a PoseStamped's CDR bytes.
+
+    Raises
+    ------
+    DataError
+        ``data`` is not a plain CDR PoseStamped (another encapsulation, too short, a frame id
+        that is not NUL-terminated UTF-8); the general deserializer reads those.
+    """
+    data = memoryview(data)
+    layout = _LAYOUT.get(bytes(data[:4]))
+    if layout is None or len(data) < 16:
+        raise DataError(f'not a plain CDR PoseStamped: {len(data)} bytes with encapsulation '
+                        f'{bytes(data[:4]).hex()}')
+    order, align = layout
+    length_of, pose_of = _POSE[order]
+    body = len(CDR_LE)
+    (length,) = length_of.unpack_from(data, body + 8)
+    end = body + 12 + length
+    start = body + -(-(12 + length) // align) * align
+    if length < 1 or len(data) < start + pose_of.size or data[end - 1] != 0:
+        raise DataError(f'not a plain CDR PoseStamped: frame id of {length} bytes in a '
+                        f'message of {len(data)}')
+    try:
+        frame_id = bytes(data[body + 12:end - 1]).decode()
+    except UnicodeDecodeError as err:
+        raise DataError(f'not a plain CDR PoseStamped: frame id {err}') from None
+    return frame_id, pose_of.unpack_from(data, start)
