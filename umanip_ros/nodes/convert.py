@@ -11,13 +11,11 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, Twist
-from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, Joy
 
-from umanip_ros.core.data import cdr
 from umanip_ros.core.data.schema import BASE_FRAME, POSE_FRAME
-from umanip_ros.core.errors import ConfigError, DataError
+from umanip_ros.core.errors import ConfigError
 
 
 def message_class(msgtype):
@@ -27,27 +25,6 @@ def message_class(msgtype):
         return getattr(importlib.import_module(package.replace('/', '.')), name)
     except (ImportError, AttributeError, ValueError) as err:
         raise ConfigError(f'message type {msgtype} is not installed ({err})') from err
-
-
-def twist_from_bytes(data):
-    """The six numbers of a Twist's serialized bytes: unpacked directly (``core.data.cdr``) or,
-    in another encapsulation, by the general deserializer."""
-    try:
-        return cdr.twist_from_cdr(data)
-    except DataError:
-        return twist_to_array(deserialize_message(data, Twist))
-
-
-def pose_stamped_from_bytes(data):
-    """``(pose7, frame_id, record)`` of a PoseStamped's serialized bytes: read directly
-    (``core.data.cdr``) or, in another encapsulation, by the general deserializer.  ``record()``
-    gives the bytes for a bag: ``data`` itself, or the message serialized again in plain CDR."""
-    try:
-        frame_id, pose7 = cdr.pose_stamped_from_cdr(data)
-        return pose7, frame_id, lambda: data
-    except DataError:
-        msg = deserialize_message(data, PoseStamped)
-        return pose_to_array(msg), msg.header.frame_id, lambda: serialize_message(msg)
 
 
 def twist_to_array(msg):

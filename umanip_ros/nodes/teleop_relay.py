@@ -21,7 +21,7 @@ from umanip_ros.core.data.schema import (
     BASE_FRAME, COMMAND_TOPIC, EE_FRAME, POSE_TOPIC, SPACENAV_JOY_TOPIC, SPACENAV_TWIST_TOPIC)
 from umanip_ros.core.robot.control import ZERO_REASONS
 from umanip_ros.core.teleop.relay import PARAMETERS as RELAY_PARAMETERS, relay_from_parameters
-from umanip_ros.nodes import convert, qos
+from umanip_ros.nodes import qos, wire
 from umanip_ros.nodes.executor import until_done
 from umanip_ros.nodes.input_thread import InputThread
 from umanip_ros.nodes.run import (
@@ -93,7 +93,7 @@ class TeleopRelay(Node):
             self.get_logger().warning(f'{topic}: {problem}', throttle_duration_sec=WARN_THROTTLE_S)
 
     def _on_twist(self, data):
-        self._warn(SPACENAV_TWIST_TOPIC, self._relay.input(convert.twist_from_bytes(data)))
+        self._warn(SPACENAV_TWIST_TOPIC, self._relay.input(wire.twist_from_bytes(data)))
 
     def _on_timer(self):
         if self._relay.tick():
@@ -104,7 +104,7 @@ class TeleopRelay(Node):
 
     def _pose_callback(self, feedback):   # the hold's latest pose, or every pose for the bag
         return lambda data: self._warn(POSE_TOPIC, self._relay.pose(
-            *convert.pose_stamped_from_bytes(data), feedback=feedback, record=not feedback))
+            *wire.pose_stamped_from_bytes(data), feedback=feedback, record=not feedback))
 
     def _on_joy(self, msg):
         done = self._relay.buttons(msg.buttons)
