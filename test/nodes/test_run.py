@@ -89,3 +89,31 @@ def test_a_failing_callback_still_shows_its_traceback_and_exits_1(where):
     assert f'RuntimeError: a callback failed in the {where}' in out, out
     # The node and the context were shut down in order before the error was raised.
     assert 'destroyed; context ok: True' in out, out
+
+
+def test_clock_ns_reads_the_nodes_clock_simulated_time_included(ros_context):
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from rosgraph_msgs.msg import Clock
+
+    from umanip_ros.nodes.convert import ns_to_clock
+    from umanip_ros.nodes.run import clock_ns
+    context = ros_context()
+    node = rclpy.create_node('clock_ns_test', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    try:
+        now = clock_ns(node)
+        before = node.get_clock().now().nanoseconds
+        assert before <= now() <= node.get_clock().now().nanoseconds
+        node.set_parameters([Parameter('use_sim_time', value=True)])
+        pub = node.create_publisher(Clock, '/clock', 10)
+        executor.add_node(node)
+        deadline = time.monotonic() + 10.0
+        while now() != 42_000_000_123 and time.monotonic() < deadline:
+            pub.publish(ns_to_clock(42_000_000_123))
+            executor.spin_once(timeout_sec=0.05)
+        assert now() == 42_000_000_123 == node.get_clock().now().nanoseconds
+    finally:
+        executor.shutdown()
+        node.destroy_node()

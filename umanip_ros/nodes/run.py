@@ -8,8 +8,9 @@ other (:mod:`umanip_ros.nodes.shutdown` says why rclpy's signal handlers are not
 :func:`declare_parameters` declares a node's parameters from one table of defaults and
 descriptions, all together at the top of its ``__init__`` (:func:`defaults` lists them for the
 ``config/<node>.yaml`` tests); :func:`refuse_bad_updates` checks the writable ones when they are
-set; :func:`core_logger` hands the node's logger to the core's ``log(level, line)`` callbacks.
-:data:`SENDER_PARAMETERS` are those of every node that commands the driver.
+set; :func:`core_logger` hands the node's logger to the core's ``log(level, line)`` callbacks,
+:func:`clock_ns` its clock to the core's ``clock()``.  :data:`SENDER_PARAMETERS` are those of
+every node that commands the driver.
 """
 
 import gc
@@ -116,3 +117,15 @@ def core_logger(node):
         else:
             logger.info(line)
     return log
+
+
+def clock_ns(node):
+    """``clock()``: the time of ``node``'s clock in integer ns (simulated time included), as
+    ``node.get_clock().now().nanoseconds`` gives it, without building a ``Time`` per call: the
+    relay reads the clock at every input, a thousand times a second."""
+    handle = node.get_clock().handle
+
+    def now():
+        with handle:
+            return handle.get_now().nanoseconds
+    return now

@@ -25,7 +25,7 @@ from umanip_ros.nodes import qos, wire
 from umanip_ros.nodes.executor import until_done
 from umanip_ros.nodes.input_thread import InputThread
 from umanip_ros.nodes.run import (
-    core_logger, declare_parameters, refuse_bad_updates, run_node, SENDER_PARAMETERS)
+    clock_ns, core_logger, declare_parameters, refuse_bad_updates, run_node, SENDER_PARAMETERS)
 
 NODE_NAME = 'teleop_relay'
 WARN_THROTTLE_S = 5.0
@@ -56,7 +56,7 @@ class TeleopRelay(Node):
                                           callback_group=relay_group)
         self._relay = relay_from_parameters(
             p, lambda v: self._pub.publish(twist_to_cdr(v)),
-            lambda: self.get_clock().now().nanoseconds, self._log,
+            clock_ns(self), self._log,
             offered_qos=lambda: qos.offered_qos(self, (COMMAND_TOPIC, POSE_TOPIC)))
         self._relay.hand_over(p['command_owner'])
         refuse_bad_updates(self, {'command_owner': self._relay.hand_over})

@@ -93,16 +93,24 @@ def clamp_twist(twist6, max_linear, max_angular):
     (6,) ndarray
         A new array; the input is left alone.
     """
-    v = np.array(twist6, dtype=np.float64).reshape(6)
-    # Plain floats: the control loops clamp one twist a cycle (the relay a thousand a second),
-    # and numpy's cost per call is many times the arithmetic on six numbers.
-    x = v.tolist()
+    return np.array(clamp_floats(np.asarray(twist6, dtype=np.float64).reshape(6).tolist(),
+                                 max_linear, max_angular))
+
+
+def clamp_floats(x, max_linear, max_angular):
+    """:func:`clamp_twist` of six plain floats (a list), as a new list.
+
+    The control loops clamp one twist a cycle (the relay a thousand a second), and numpy's cost
+    per call is many times the arithmetic on six numbers.
+    """
     linear, angular = math.hypot(*x[:3]), math.hypot(*x[3:])
     if linear > max_linear:
-        v[:3] *= max_linear / linear
+        k = max_linear / linear
+        x = [x[0] * k, x[1] * k, x[2] * k, *x[3:]]
     if angular > max_angular:
-        v[3:] *= max_angular / angular
-    return v
+        k = max_angular / angular
+        x = [*x[:3], x[3] * k, x[4] * k, x[5] * k]
+    return x
 
 
 class Watchdog:

@@ -19,7 +19,7 @@ import numpy as np
 from umanip_ros.core import checks
 from umanip_ros.core.data.schema import DEFAULT_ACTION, field_columns, TWIST_FIELDS
 from umanip_ros.core.errors import DataError
-from umanip_ros.core.robot.control import clamp_twist, Watchdog, ZERO_TWIST
+from umanip_ros.core.robot.control import clamp_floats, Watchdog, ZERO_TWIST
 
 
 class CommandShaper:
@@ -53,7 +53,7 @@ class CommandShaper:
         gain[:3], gain[3:] = self.linear_scale, self.angular_scale
         mask = np.zeros(6, dtype=bool)
         mask[columns] = True
-        self._gain = np.where(mask, gain, 0.0)
+        self._gains = np.where(mask, gain, 0.0).tolist()
 
     def shape(self, twist6):
         """The command for one input twist ``(vx, vy, vz, wx, wy, wz)``.
@@ -63,14 +63,17 @@ class CommandShaper:
         DataError
             The input is not six finite numbers.
         """
-        u = np.asarray(twist6, dtype=np.float64).reshape(-1).tolist()
         # Plain floats, as in clamp_twist: one input at a time, up to a thousand a second.
+        if isinstance(twist6, (tuple, list)) and len(twist6) == 6:     # the relay's input
+            u = [float(x) for x in twist6]
+        else:
+            u = np.asarray(twist6, dtype=np.float64).reshape(-1).tolist()
         if len(u) != 6 or not all(map(math.isfinite, u)):
             raise DataError(f'twist: expected 6 finite numbers, got {np.asarray(twist6)!r}')
         band = self.dead_band
-        return clamp_twist([0.0 if abs(x) < band else x * gain
-                            for x, gain in zip(u, self._gain.tolist())],
-                           self.max_linear, self.max_angular)
+        return np.array(clamp_floats([0.0 if abs(x) < band else x * gain
+                                      for x, gain in zip(u, self._gains)],
+                                     self.max_linear, self.max_angular))
 
 
 class CommandHold:
