@@ -87,15 +87,22 @@ def test_round_trip_interpolates_the_pose_at_each_command(tmp_path, storage):
     assert ds.stamps_ns.dtype == np.int64 and ds.episodes.dtype == np.int64
 
 
-def test_a_gap_between_commands_starts_a_new_demonstration(tmp_path):
-    # 30 commands, a 0.6 s gap, 30 more, a 0.4 s gap (not a split), 30 more.
+def _gapped_bag(path, one_demonstration):
+    """30 commands, a 0.6 s gap, 30 more, a 0.4 s gap (not a split), 30 more."""
     stamps = T0 + np.concatenate([np.arange(30) * 10, 890 + np.arange(30) * 10,
                                   1580 + np.arange(30) * 10]).astype(np.int64) * MS
     pose_stamps = T0 + np.arange(0, 1880, 10, dtype=np.int64) * MS
     x = np.linspace(0.0, 1.0, len(pose_stamps))
-    bag = bag_writer.write_demonstration(tmp_path / 'demo', stamps, _poses(x, 0 * x),
+    bag = bag_writer.write_demonstration(path, stamps, _poses(x, 0 * x),
                                          _commands(np.full(90, 0.1), np.zeros(90)),
-                                         pose_stamps_ns=pose_stamps)
+                                         pose_stamps_ns=pose_stamps,
+                                         one_demonstration=one_demonstration)
+    return bag, stamps
+
+
+def test_a_gap_between_commands_starts_a_new_demonstration(tmp_path):
+    # A bag as `ros2 bag record` writes one: nothing says how many demonstrations it holds.
+    bag, stamps = _gapped_bag(tmp_path / 'demo', one_demonstration=False)
     ds = bag_reader.read_dataset(bag)
     np.testing.assert_array_equal(np.bincount(ds.episodes), [30, 60])
     np.testing.assert_array_equal(ds.stamps_ns, stamps)
@@ -104,6 +111,23 @@ def test_a_gap_between_commands_starts_a_new_demonstration(tmp_path):
     assert bag_reader.read_dataset(bag, max_gap_s=0.3).n_episodes == 3
     with pytest.raises(ConfigError, match='max_gap_s'):
         bag_reader.read_dataset(bag, max_gap_s=0)
+
+
+def test_a_bag_marked_as_one_demonstration_is_not_split_at_a_gap(tmp_path):
+    """The recorder's bags (relay, offline writer) hold one demonstration each: a gap in one
+    is the machine holding the recorder up, and must not turn one vote into two."""
+    bag, stamps = _gapped_bag(tmp_path / 'demo', one_demonstration=True)
+    info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert info['custom_data'] == {schema.ONE_DEMONSTRATION_KEY: 'true'}
+    for max_gap_s in (0.5, 0.3):
+        ds = bag_reader.read_dataset(bag, max_gap_s=max_gap_s)
+        assert ds.n_episodes == 1 and len(ds) == 90
+    np.testing.assert_array_equal(ds.stamps_ns, stamps)
+    # A curated copy loses the mark: read again, it is split at its holes, as before.
+    curated, = bag_writer.write_curated(ds, np.ones(90, bool), tmp_path / 'curated')
+    info = yaml.safe_load((curated / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert schema.ONE_DEMONSTRATION_KEY not in info['custom_data']
+    assert bag_reader.read_dataset(curated).n_episodes == 2
 
 
 def test_leading_and_trailing_idle_commands_are_not_samples(tmp_path):

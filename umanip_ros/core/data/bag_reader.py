@@ -38,8 +38,8 @@ from umanip_ros.core import checks
 from umanip_ros.core.data.dataset import Dataset
 from umanip_ros.core.data.schema import (
     BagSource, COMMAND_TYPES, CURATED_KEY, DEFAULT_ACTION, DEFAULT_STATE, field_columns,
-    JOINT_STATE_TYPE, MAX_GAP_S, POSE_FIELDS, POSE_TYPE, STORAGE_SUFFIXES, TWIST_FIELDS,
-    typestore)
+    JOINT_STATE_TYPE, MAX_GAP_S, ONE_DEMONSTRATION_KEY, POSE_FIELDS, POSE_TYPE, STORAGE_SUFFIXES,
+    TWIST_FIELDS, typestore)
 from umanip_ros.core.errors import BagFormatError
 from umanip_ros.core.files import refuse_outside
 
@@ -294,6 +294,8 @@ class BagStreams:
         ``'mcap'`` or ``'sqlite3'``.
     curated : bool
         Written by :func:`write_curated`: every command is a kept sample.
+    one_demonstration : bool
+        Marked as one demonstration (``ONE_DEMONSTRATION_KEY``): never split at a gap.
     """
 
     path: Path
@@ -303,6 +305,7 @@ class BagStreams:
     poses: np.ndarray
     storage: str
     curated: bool
+    one_demonstration: bool = False
 
 
 def _selected(reader, path, source, curated):
@@ -446,7 +449,9 @@ def read_bag(path, source=None, root=None):
         raise BagFormatError(f'{path}: not a bag directory; expected {METADATA} in it (a folder '
                              'of bags or storage files is read with read_dataset)')
     info = checked_metadata(path, root)
-    curated = str((info.get('custom_data') or {}).get(CURATED_KEY, '')).lower() == 'true'
+    custom = info.get('custom_data') or {}
+    curated, one = (str(custom.get(key, '')).lower() == 'true'
+                    for key in (CURATED_KEY, ONE_DEMONSTRATION_KEY))
     try:
         with Reader(path) as reader:
             if reader.message_count == 0:
@@ -475,7 +480,7 @@ def read_bag(path, source=None, root=None):
     (cmd_t, cmd), (pose_t, pose) = streams['command'], streams['pose']
     storage = (str(info.get('storage_identifier', '')) if info
                else _STORAGE_OF_SUFFIX[path.suffix])
-    return BagStreams(path, cmd_t, cmd, pose_t, pose, storage, curated)
+    return BagStreams(path, cmd_t, cmd, pose_t, pose, storage, curated, one)
 
 
 def _interpolate_poses(stamps_ns, pose_stamps_ns, poses):
@@ -504,7 +509,8 @@ def demonstrations(streams, max_gap_s=MAX_GAP_S, drop_idle=True):
     ----------
     streams : BagStreams
     max_gap_s : float
-        A larger gap between two commands starts a new demonstration.
+        A larger gap between two commands starts a new demonstration, unless the bag is marked
+        as one demonstration.
     drop_idle : bool
         Leave out the leading and trailing all-zero commands of each demonstration (never done
         for a curated bag, whose commands are all kept samples).
@@ -521,7 +527,8 @@ def demonstrations(streams, max_gap_s=MAX_GAP_S, drop_idle=True):
     states = _interpolate_poses(t, pose_t, streams.poses)  # clamped outside, dropped below
     moving = np.any(cmd != 0.0, axis=1)
     trim = drop_idle and not streams.curated
-    starts = np.flatnonzero(np.diff(t) > max_gap_s * 1e9) + 1
+    starts = (np.zeros(0, dtype=np.int64) if streams.one_demonstration
+              else np.flatnonzero(np.diff(t) > max_gap_s * 1e9) + 1)
     demos = []
     for lo, hi in zip(np.concatenate(([0], starts)), np.concatenate((starts, [len(t)]))):
         if trim:
@@ -550,7 +557,8 @@ def read_dataset(paths, state_names=DEFAULT_STATE, action_names=DEFAULT_ACTION, 
     source : BagSource, optional
         Where the commands and poses are (default: the schema's topics).
     max_gap_s : float
-        A gap of more than this between two commands starts a new demonstration.
+        A gap of more than this between two commands starts a new demonstration (in a bag not
+        marked as one demonstration).
     drop_idle : bool
         Leave out leading and trailing all-zero commands of each demonstration.
     root : path, optional

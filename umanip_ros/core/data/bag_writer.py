@@ -25,8 +25,9 @@ from rosbags.typesys import TypesysError
 from umanip_ros.core.data.bag_reader import checked_metadata, METADATA, one_line, READ_ERRORS
 from umanip_ros.core.data.cdr import twist_to_cdr
 from umanip_ros.core.data.schema import (
-    bag_name, COMMAND_TOPIC, COMMAND_TYPE, CURATED_KEY, DEFAULT_STORAGE, OFFERED_QOS, POSE_FRAME,
-    POSE_TOPIC, POSE_TYPE, ROS_DISTRO, storage_plugin, STORAGE_SUFFIXES, STORAGES, typestore)
+    bag_name, COMMAND_TOPIC, COMMAND_TYPE, CURATED_KEY, DEFAULT_STORAGE, OFFERED_QOS,
+    ONE_DEMONSTRATION_KEY, POSE_FRAME, POSE_TOPIC, POSE_TYPE, ROS_DISTRO, storage_plugin,
+    STORAGE_SUFFIXES, STORAGES, typestore)
 from umanip_ros.core.errors import BagFormatError, DataError
 
 _LOG = logging.getLogger(__name__)
@@ -126,10 +127,13 @@ class DemoBagWriter:
         Per topic, the QoS profiles its publishers offered (``schema.qos_profile`` dicts),
         written into the bag's metadata; default: ``schema.OFFERED_QOS`` for the commands and
         poses, none for other topics.
+    one_demonstration : bool
+        Mark the bag as one demonstration (``schema.ONE_DEMONSTRATION_KEY``): a reader never
+        splits it at a gap between commands.
     """
 
     def __init__(self, path, storage=DEFAULT_STORAGE, command_topic=COMMAND_TOPIC,
-                 pose_topic=POSE_TOPIC, qos=None):
+                 pose_topic=POSE_TOPIC, qos=None, one_demonstration=True):
         self.path = Path(path)
         self.storage = storage
         plugin = storage_plugin(storage)
@@ -148,6 +152,8 @@ class DemoBagWriter:
             self._writer.open()
         except (WriterError, OSError) as err:
             raise BagFormatError(f'{self.path}: cannot create the bag ({err})') from err
+        if one_demonstration:
+            self._writer.set_custom_data(ONE_DEMONSTRATION_KEY, 'true')
         self._command_topic = command_topic
         self._pose_topic = pose_topic
         self._register(command_topic, COMMAND_TYPE)
@@ -254,7 +260,7 @@ class DemoBagWriter:
 
 
 def write_demonstration(path, stamps_ns, poses, commands, storage=DEFAULT_STORAGE,
-                        pose_stamps_ns=None):
+                        pose_stamps_ns=None, one_demonstration=True):
     """Write a whole demonstration bag from arrays.
 
     Parameters
@@ -271,6 +277,9 @@ def write_demonstration(path, stamps_ns, poses, commands, storage=DEFAULT_STORAG
         ``'mcap'`` or ``'sqlite3'``.
     pose_stamps_ns : (P,) int, optional
         Log times of the poses.
+    one_demonstration : bool
+        Mark the bag as one demonstration (see :class:`DemoBagWriter`); False writes what
+        ``ros2 bag record`` of a session would, split by a reader at gaps.
 
     Returns
     -------
@@ -297,7 +306,7 @@ def write_demonstration(path, stamps_ns, poses, commands, storage=DEFAULT_STORAG
     rows = np.concatenate((np.arange(len(pose_stamps)), np.arange(len(stamps))))
     order = np.lexsort((is_command, times))
     command_rows, pose_rows = commands.tolist(), poses.tolist()
-    with DemoBagWriter(path, storage) as writer:
+    with DemoBagWriter(path, storage, one_demonstration=one_demonstration) as writer:
         for t, command, row in zip(times[order].tolist(), is_command[order].tolist(),
                                    rows[order].tolist()):
             if command:
@@ -418,6 +427,8 @@ def _write_curated_bag(source, target, kept, command_topic, ts, root):
     storage = _storage_of(source, info)
     custom = {str(k): str(v) for k, v in (info.get('custom_data') or {}).items()}
     custom[CURATED_KEY] = 'true'
+    # Read again, a curated bag is split at its holes (the removed branches), stalls included.
+    custom.pop(ONE_DEMONSTRATION_KEY, None)
     missing = Counter(kept)
     writer = _Rosbag2Writer(target, version=9, storage_plugin=storage_plugin(storage))
     try:

@@ -15,7 +15,10 @@ selection of twist fields (default ``vx vy``).  Time base: every message's bag l
 in ns.  Each command is one sample; its state is the pose linearly interpolated at the command's
 log time, and commands before the first or after the last pose are dropped.  Demonstrations: one
 bag is one demonstration (the recorder writes one bag per demonstration), and inside a bag a gap of
-more than ``MAX_GAP_S`` = 0.5 s between two commands starts a new one.  Idle commands: the leading
+more than ``MAX_GAP_S`` = 0.5 s between two commands starts a new one, unless the bag's
+``metadata.yaml`` custom data marks it as one demonstration (``ONE_DEMONSTRATION_KEY``, written
+by the relay's recorder and the offline writer: a gap in such a bag is the machine holding the
+recorder up, never the end of a demonstration).  Idle commands: the leading
 and trailing runs of all-zero commands of a demonstration (the teacher had not started yet or had
 let go) are not samples.  A curated bag (written by ``bag_writer.write_curated``) is marked in its
 ``metadata.yaml`` custom data with ``CURATED_KEY``; its command topic holds exactly the kept
@@ -110,6 +113,7 @@ STORAGE_SUFFIXES = {'mcap': '.mcap', 'sqlite3': '.db3'}
 DEFAULT_STORAGE = 'mcap'
 
 CURATED_KEY = 'umanip_ros.curated'
+ONE_DEMONSTRATION_KEY = 'umanip_ros.one_demonstration'
 
 #: The distribution written into a bag's metadata, as rosbag2 writes its ``ROS_DISTRO``.
 ROS_DISTRO = 'jazzy'
