@@ -27,7 +27,8 @@ from std_srvs.srv import Trigger
 from umanip_ros.core import paths
 from umanip_ros.core.data import bag_reader
 from umanip_ros.core.data.cdr import twist_to_cdr
-from umanip_ros.core.data.schema import COMMAND_TOPIC, POSE_TOPIC, TOOL_DOWN_QUAT
+from umanip_ros.core.data.schema import (
+    COMMAND_TOPIC, ONE_DEMONSTRATION_KEY, POSE_TOPIC, TOOL_DOWN_QUAT)
 from umanip_ros.core.data.schema import SPACENAV_JOY_TOPIC as JOY_TOPIC
 from umanip_ros.core.data.schema import SPACENAV_TWIST_TOPIC as TWIST_TOPIC
 from umanip_ros.core.errors import BagFormatError, ConfigError
@@ -260,6 +261,7 @@ def test_recording_holds_every_message_sent(relay_graph, tmp_path):
     assert [(p['reliability'], p['durability']) for p in offered[POSE_TOPIC]] == \
         [('reliable', 'volatile')]
     assert info['ros_distro'] == 'jazzy'
+    assert info['custom_data'][ONE_DEMONSTRATION_KEY] == 'true'     # never split at a stall
 
 
 def test_buttons_start_stop_and_discard(relay_graph, tmp_path):
