@@ -15,8 +15,7 @@ from pathlib import Path
 
 from umanip_ros.core.curation.params import (
     CurationParams, DEFAULTS, DESCRIPTIONS, VARIANTS)
-from umanip_ros.core.data.schema import (
-    COMMAND_TOPIC, DEFAULT_ACTION, DEFAULT_STATE, JOINT_STATE_TOPIC, POSE_TOPIC)
+from umanip_ros.core.data.schema import DEFAULT_ACTION, DEFAULT_STATE, SOURCE_TOPICS
 from umanip_ros.core.errors import UmanipError
 from umanip_ros.core.files import prepare_output, write_json
 
@@ -183,12 +182,9 @@ def build_parser():
                                         f'{_default(name)})')
 
     def topic_options(p):
-        for option, default, what in (
-                ('--command-topic', COMMAND_TOPIC, 'Twist or TwistStamped commands'),
-                ('--pose-topic', POSE_TOPIC, 'PoseStamped poses of lbr_link_ee'),
-                ('--joint-topic', JOINT_STATE_TOPIC, 'JointState of the arm: the poses by '
-                                                     'forward kinematics where a bag has none')):
-            p.add_argument(option, default=default, help=f'{what} (default {default})')
+        for name, (default, what) in SOURCE_TOPICS.items():
+            p.add_argument(f'--{name.replace("_", "-")}', default=default,
+                           help=f'{what} (default {default})')
 
     p = sub.add_parser('curate', help='resolve the conflicts in recorded bags')
     p.add_argument('inputs', nargs='+', metavar='BAG_OR_DIR',

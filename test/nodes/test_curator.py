@@ -16,6 +16,7 @@ from std_srvs.srv import Trigger
 from umanip_ros.core import paths
 from umanip_ros.core.curation import plots
 from umanip_ros.core.curation.params import CurationParams
+from umanip_ros.core.data import bag_reader, bag_writer
 from umanip_ros.core.errors import ConfigError
 from umanip_ros.core.evaluation.experiment import write_demonstration_bags
 from umanip_ros.core.policy import load_policy
@@ -176,7 +177,7 @@ def test_a_job_keeps_no_figure_once_answered(ros_graph, data_root):
     # oldest generation, which Python collects only now and then.
     figures = []
 
-    def curate(paths, out, params, progress=None, log=None, root=None):
+    def curate(paths, out, params, progress=None, log=None, root=None, source=None):
         plt = plots.pyplot()
         fig, ax = plt.subplots()
         ax.plot([0.0, 1.0], [0.0, 1.0])
@@ -198,3 +199,30 @@ def test_a_job_keeps_no_figure_once_answered(ros_graph, data_root):
         response = graph.call(client, Trigger.Request(), 'curator', timeout=30.0)
         assert response.success, response.message
         assert figures[-1]() is None, 'the job\'s figure is still in memory'
+
+
+def test_the_topics_are_parameters(curator, data_root):
+    """A recording whose topics have other names is curated once the parameters name them."""
+    graph, node, call, _ = curator
+    renamed = data_root / 'renamed'
+    for bag in bag_reader.find_bags([data_root / 'session_1']):
+        streams = bag_reader.read_bag(bag)
+        poses = zip(streams.pose_stamps_ns.tolist(), streams.poses.tolist())
+        commands = zip(streams.command_stamps_ns.tolist(), streams.commands.tolist())
+        events = sorted([(t, 0, v) for t, v in poses] + [(t, 1, v) for t, v in commands])
+        with bag_writer.DemoBagWriter(renamed / bag.name, command_topic='/teacher/twist',
+                                      pose_topic='/arm/pose') as writer:
+            for t, is_command, v in events:
+                (writer.write_command if is_command else writer.write_pose)(t, v)
+    assert node.set_parameters([Parameter('bag_path', value='renamed')])[0].successful
+    reply = call()
+    assert not reply.success and '/lbr/command/twist' in reply.message, reply.message
+    assert all(r.successful for r in node.set_parameters([
+        Parameter('command_topic', value='/teacher/twist'),
+        Parameter('pose_topic', value='/arm/pose')]))
+    reply = call()
+    assert reply.success, reply.message
+    report = json.loads(next((data_root / 'curated').glob('renamed_*/report.json')).read_text())
+    assert report['source']['command_topic'] == '/teacher/twist'
+    assert report['source']['pose_topic'] == '/arm/pose'
+    assert report['counts']['demonstrations'] == 6

@@ -2,15 +2,14 @@
 
 A call of ``/curator/resolve_conflicts`` (std_srvs/Trigger) curates the bag or session folder
 ``bag_path`` with the node's curation parameters (defaults: ``config/curator.yaml``, equal to
-:class:`umanip_ros.core.curation.params.CurationParams`), read at each call, through
-:func:`umanip_ros.core.curation.pipeline.curate` into a new folder
+:class:`~umanip_ros.core.curation.params.CurationParams`) and topics (``SOURCE_TOPICS``), read at
+each call, through :func:`~umanip_ros.core.curation.pipeline.curate` into a new folder
 ``<output_dir>/<bag name>_<YYYYmmdd_HHMMSS>``; the input is only read.  The reply is ``success``
 and a JSON summary (:func:`umanip_ros.core.curation.report.reply_summary`), or the reason of the
-failure.  Every path must lie inside ``data_root`` (:func:`umanip_ros.core.files.inside_root`).
-The job runs in the service's thread of a reentrant group under a multi-threaded executor, so the
-node keeps answering meanwhile; a call while a job runs gets ``busy ...`` at once.  While it runs,
-``~/progress`` tells its phase, step and ETA (:mod:`umanip_ros.nodes.progress`).  Every file the
-job reads or writes is resolved and refused outside ``data_root``.  Details: ``docs/nodes_io.md``.
+failure.  The job runs in the service's thread of a reentrant group under a multi-threaded
+executor, so the node keeps answering meanwhile; a call while a job runs gets ``busy ...`` at
+once.  While it runs, ``~/progress`` tells its phase, step and ETA.  Every path, and every file
+the job opens, must resolve inside ``data_root``.  Details: ``docs/nodes_io.md``.
 """
 
 import gc
@@ -28,8 +27,10 @@ from std_srvs.srv import Trigger
 from umanip_ros.core.curation import report
 from umanip_ros.core.curation.params import CurationParams, DEFAULTS, DESCRIPTIONS
 from umanip_ros.core.curation.pipeline import curate
+from umanip_ros.core.data.schema import SOURCE_TOPICS
 from umanip_ros.core.errors import ConfigError, UmanipError
 from umanip_ros.core.files import inside_root, new_folder
+from umanip_ros.core.robot import iiwa7
 from umanip_ros.nodes.executor import MultiThreadedExecutor
 from umanip_ros.nodes.progress import ProgressTopic
 from umanip_ros.nodes.run import declare_parameters, run_node
@@ -41,6 +42,7 @@ PARAMETERS = {
     'output_dir': ('', 'parent of the output folders (relative: to data_root); empty: '
                        '<data_root>/curated'),
     'data_root': ('', 'every path must lie inside this folder; empty: the working directory'),
+    **{name: (default, f'{what} in the bags') for name, (default, what) in SOURCE_TOPICS.items()},
     **{name: (default, DESCRIPTIONS[name]) for name, default in DEFAULTS.to_dict().items()},
 }
 
@@ -122,8 +124,9 @@ class Curator(Node):
         logger = self.get_logger()
         logger.info(f'curating {bag} into {out} (tau {params.tau:g}, m {params.m:g}, '
                     f'r {params.r:g}, bandwidth {params.bandwidth:g}, {params.variant})')
+        source = iiwa7.bag_source(*(self.get_parameter(name).value for name in SOURCE_TOPICS))
         summary = self._curate([bag], out, params, progress=self.progress.progress,
-                               log=self.progress.log, root=self.data_root)
+                               log=self.progress.log, root=self.data_root, source=source)
         logger.info(f'curated {bag} into {out}')
         return report.reply_summary(summary, bag, out)
 
@@ -135,13 +138,10 @@ class Curator(Node):
         return response
 
 
-def _executor(node):
-    # One thread waits in the service for a job; the others answer meanwhile.
-    return MultiThreadedExecutor(num_threads=4)
-
-
 def main(args=None):
-    return run_node(Curator, NODE_NAME, args, executor=_executor)
+    # One thread waits in the service for a job; the others answer meanwhile.
+    return run_node(Curator, NODE_NAME, args,
+                    executor=lambda node: MultiThreadedExecutor(num_threads=4))
 
 
 if __name__ == '__main__':

@@ -138,6 +138,16 @@ OFFERED_QOS = {COMMAND_TOPIC: [qos_profile('reliable', 1)],
                POSE_TOPIC: [qos_profile('best_effort', 5)]}
 
 
+#: The topics a recording holds its samples on, name -> (default, meaning): the options of
+#: ``umanip curate`` and the parameters of the curator node (:class:`BagSource`'s fields).
+SOURCE_TOPICS = {
+    'command_topic': (COMMAND_TOPIC, 'Twist or TwistStamped commands'),
+    'pose_topic': (POSE_TOPIC, f'PoseStamped poses of {EE_FRAME}'),
+    'joint_topic': (JOINT_STATE_TOPIC, 'JointState of the arm: the poses by forward kinematics '
+                                       'where a bag has none'),
+}
+
+
 @dataclass(frozen=True)
 class BagSource:
     """Where the samples of a bag are: the topics, and how to get poses from joint states.
