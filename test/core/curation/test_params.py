@@ -5,6 +5,7 @@ import yaml
 
 from umanip_ros.core import paths
 from umanip_ros.core.curation.params import PAPER_TAU, CurationParams
+from umanip_ros.core.data.schema import SOURCE_TOPICS
 from umanip_ros.core.errors import ConfigError
 
 
@@ -13,7 +14,10 @@ def test_curator_yaml_matches_the_dataclass_defaults():
     params = ros['curator']['ros__parameters']
     defaults = CurationParams().to_dict()
     assert {k: params[k] for k in defaults} == defaults
-    assert set(params) - set(defaults) == {'bag_path', 'output_dir', 'data_root'}
+    assert set(params) - set(defaults) == {'bag_path', 'output_dir', 'data_root',
+                                           *SOURCE_TOPICS}
+    assert {k: params[k] for k in SOURCE_TOPICS} == {
+        k: default for k, (default, _) in SOURCE_TOPICS.items()}
 
 
 def test_paper_defaults():
