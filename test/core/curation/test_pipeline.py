@@ -117,3 +117,20 @@ def test_two_processes_where_a_fork_is_unsafe_run_in_one(session, tmp_path):
     assert summary['jobs'] == 1
     assert any('running in one process' in line for line in lines)
     assert (tmp_path / 'out' / 'vector_field.png').is_file()
+
+
+@pytest.mark.parametrize('train_raw, plots', [(False, True), (True, False)])
+def test_two_processes_with_one_half_left_out(session, tmp_path, train_raw, plots):
+    code = ('from umanip_ros.core.curation.params import CurationParams\n'
+            'from umanip_ros.core.curation.pipeline import curate\n'
+            f'curate([{str(session)!r}], {str(tmp_path / "out")!r}, CurationParams(**{SMALL!r}), '
+            f'jobs=2, train_raw={train_raw}, plots={plots})\n')
+    run = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=300)
+    assert run.returncode == 0, run.stderr
+    report = json.loads((tmp_path / 'out' / 'report.json').read_text())
+    assert report['jobs'] == 2
+    assert (tmp_path / 'out' / 'policy_raw').is_dir() == train_raw
+    assert (tmp_path / 'out' / 'vector_field.png').is_file() == plots
+    assert ('train_raw_policy_s' in report['durations']) == train_raw
+    assert ('plots_s' in report['durations']) == plots

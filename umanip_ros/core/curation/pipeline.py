@@ -54,7 +54,7 @@ def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True,
     plots : bool
         Draw the figures (a second or two of the job, most of it matplotlib's start-up).
     jobs : int
-        2: train the comparison policy and draw the figures in forked child processes while
+        2: train the comparison policy and draw the figures in a forked child process while
         this one curates (:mod:`umanip_ros.core.forked`), on the machine's second core.  The
         outputs are the same as with 1.  Only where :func:`forked.can_fork` allows it: a
         process of one thread (the ``umanip`` command line, not a node) on two cores or more;
@@ -100,11 +100,11 @@ def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True,
         policies = {}
         policies['curated'], durations['train_policy_s'] = _fit_policy(
             params, dataset, keep, out / 'policy', progress, 'policy (curated)')
-        if side_job is not None:
-            side_job.send(SAVED)
-        elif train_raw:
+        if side_job is None and train_raw:
             policies['raw'], durations['train_raw_policy_s'] = _fit_policy(
                 params, dataset, None, out / 'policy_raw', progress, 'policy (raw)')
+        elif side_job is not None and plots:
+            side_job.send(SAVED)
 
         t = time.monotonic()
         curated_bags = bag_writer.write_curated(dataset, keep, out / 'bags',
@@ -125,9 +125,11 @@ def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True,
             outputs['plots'] = [str(p) for p in plot_all(out, dataset, resolver, policies,
                                                          scenario=scenario)]
             durations['plots_s'] = time.monotonic() - t
+        beside = [what for what, asked in (('the raw one', train_raw), ('the figures', plots))
+                  if asked and side_job is not None]
         log('trained the policy on the curated data'
             + (' and on the raw data' if train_raw else '')
-            + ('' if side_job is None else ' (the raw one and the figures in a second process)'))
+            + (f' ({" and ".join(beside)} in a second process)' if beside else ''))
     finally:
         if side_job is not None:
             side_job.cancel()
