@@ -71,21 +71,25 @@ def test_curate_refuses_to_write_into_its_input_or_a_full_folder(session, tmp_pa
         curate([session], full, CurationParams(**SMALL))
 
 
-def test_two_processes_give_the_outputs_of_one(session, tmp_path):
-    """``jobs=2`` (the comparison policy and the figures in a forked child) writes what
-    ``jobs=1`` writes.  It runs in a fresh interpreter, which has one thread, so that the fork
-    happens whatever threads earlier tests left in this one."""
-    one = curate([session], tmp_path / 'one', CurationParams(**SMALL), jobs=1)
-    code = ('import json, sys\n'
-            'from umanip_ros.core.curation.params import CurationParams\n'
+def _curate_in_a_fresh_interpreter(session, out, options):
+    """``curate(jobs=2, <options>)`` in a new interpreter, which has one thread, so that the fork
+    happens whatever threads earlier tests left in this one; returns the report and stdout."""
+    code = ('from umanip_ros.core.curation.params import CurationParams\n'
             'from umanip_ros.core.curation.pipeline import curate\n'
-            f'summary = curate([{str(session)!r}], {str(tmp_path / "two")!r}, '
-            f'CurationParams(**{SMALL!r}), jobs=2, log=print)\n')
+            f'curate([{str(session)!r}], {str(out)!r}, CurationParams(**{SMALL!r}), jobs=2, '
+            f'{options})\n')
     run = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          timeout=300)
     assert run.returncode == 0, run.stderr
-    assert 'second process' in run.stdout
-    two = json.loads((tmp_path / 'two' / 'report.json').read_text())
+    return json.loads((out / 'report.json').read_text()), run.stdout
+
+
+def test_two_processes_give_the_outputs_of_one(session, tmp_path):
+    """``jobs=2`` (the comparison policy and the figures in a forked child) writes what
+    ``jobs=1`` writes."""
+    one = curate([session], tmp_path / 'one', CurationParams(**SMALL), jobs=1)
+    two, stdout = _curate_in_a_fresh_interpreter(session, tmp_path / 'two', 'log=print')
+    assert 'second process' in stdout
     assert (one['jobs'], two['jobs']) == (1, 2)
     assert set(one['durations']) == set(two['durations'])
     for summary in (one, two):
@@ -121,14 +125,8 @@ def test_two_processes_where_a_fork_is_unsafe_run_in_one(session, tmp_path):
 
 @pytest.mark.parametrize('train_raw, plots', [(False, True), (True, False)])
 def test_two_processes_with_one_half_left_out(session, tmp_path, train_raw, plots):
-    code = ('from umanip_ros.core.curation.params import CurationParams\n'
-            'from umanip_ros.core.curation.pipeline import curate\n'
-            f'curate([{str(session)!r}], {str(tmp_path / "out")!r}, CurationParams(**{SMALL!r}), '
-            f'jobs=2, train_raw={train_raw}, plots={plots})\n')
-    run = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                         timeout=300)
-    assert run.returncode == 0, run.stderr
-    report = json.loads((tmp_path / 'out' / 'report.json').read_text())
+    report, _ = _curate_in_a_fresh_interpreter(session, tmp_path / 'out',
+                                               f'train_raw={train_raw}, plots={plots}')
     assert report['jobs'] == 2
     assert (tmp_path / 'out' / 'policy_raw').is_dir() == train_raw
     assert (tmp_path / 'out' / 'vector_field.png').is_file() == plots
