@@ -37,9 +37,10 @@ CALL_TIMEOUT_S = 20.0
 EMBEDDED_SWITCH_INTERVAL_S = 0.0005
 #: Nodes that get a single-threaded executor of their own in one-process mode.
 OWN_EXECUTOR = ('teleop_relay',)
-#: Nodes that own the clock or need none (the coach's only time is its markers' stamps: a
-#: /clock subscription would cost it a callback every 10 ms of sim time).
-CLOCKLESS = ('iiwa_sim', 'ee_pose', 'coach')
+#: Nodes that own the clock or need none (the coach's only time is its markers' stamps, the
+#: curator reads no clock: a /clock subscription would cost each a callback every 10 ms of sim
+#: time).
+CLOCKLESS = ('iiwa_sim', 'ee_pose', 'coach', 'curator')
 #: Nodes whose INFO lines would flood the console (a reset per trial; the coach's lines, which
 #: the demo logs itself from its ~/status): WARN and up only.
 QUIET = ('iiwa_sim', 'ee_pose', 'scripted_teacher', 'teleop_relay', 'policy', 'coach')

@@ -4,7 +4,9 @@
 and the coach's ``~/status``, the latest pose (whose stamp is the demo's sim time) and the
 contact reports come in here, and they end the
 :class:`umanip_ros.core.evaluation.trials.Trial` in progress; the services of the other nodes
-are called from here and waited for in wall time.
+are called from here and waited for in wall time.  The poses and the contacts have a thread of
+their own (:mod:`umanip_ros.nodes.input_thread`): a pose arrives every 10 ms of sim time, and an
+executor round for each would take the CPU from the simulator the trials wait for.
 """
 
 import json
@@ -23,6 +25,7 @@ from std_srvs.srv import SetBool, Trigger
 from umanip_ros.core.data.schema import CONTACT_TOPIC, POSE_TOPIC
 from umanip_ros.core.errors import UmanipError
 from umanip_ros.nodes import convert
+from umanip_ros.nodes.input_thread import InputThread
 from umanip_ros.nodes.qos import LATCHED
 
 NODE_NAME = 'umanip_demo'
@@ -58,10 +61,10 @@ class DemoWatcher(Node):
                                  callback_group=self._group)
         self.create_subscription(String, COACH_STATUS_TOPIC, self._on_coach, LATCHED,
                                  callback_group=self._group)
-        self.create_subscription(PoseStamped, POSE_TOPIC, self._on_pose,
-                                 qos_profile_sensor_data, callback_group=self._group)
-        self.create_subscription(DiagnosticArray, CONTACT_TOPIC, self._on_contact, 10,
-                                 callback_group=self._group)
+        self._input = InputThread(self, name='umanip_demo-input')
+        self._input.subscribe(PoseStamped, POSE_TOPIC, self._on_pose, qos_profile_sensor_data)
+        self._input.subscribe(DiagnosticArray, CONTACT_TOPIC, self._on_contact, 10)
+        self._input.start()
 
     def _on_status(self, msg):
         with self.lock:
@@ -130,3 +133,7 @@ class DemoWatcher(Node):
         bad = [r.reason for r in result.results if not r.successful]
         if bad:
             raise UmanipError(f'/{node}/set_parameters: {"; ".join(bad)}')
+
+    def destroy_node(self):
+        self._input.stop()
+        return super().destroy_node()
