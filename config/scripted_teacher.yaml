@@ -23,3 +23,4 @@ scripted_teacher:
     pause_s: 1.0                # s between demonstrations with autostart
     settle_tolerance: 0.005     # m from the planned start at which the reset counts as done
     settle_timeout: 5.0         # s to wait for the simulator / reset before starting anyway
+    listen_timeout: 30.0        # s to wait for the relay to hear the twist and buttons, then start anyway

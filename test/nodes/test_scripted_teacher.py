@@ -99,13 +99,17 @@ class PointMassRobot(Node):
 class TeacherWatch:
     """Status, joy and twist messages as the test sees them."""
 
-    def __init__(self, node):
+    def __init__(self, node, joy=True):
         self.node = node
         self.status = {}
         self.joys = []
         qos = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
         node.create_subscription(String, '/scripted_teacher/status', self._on_status, qos)
-        node.create_subscription(Joy, '/spacenav/joy', self.joys.append, 50)
+        if joy:
+            self.listen()
+
+    def listen(self):
+        self.node.create_subscription(Joy, '/spacenav/joy', self.joys.append, 50)
 
     def _on_status(self, msg):
         self.status = json.loads(msg.data)
@@ -113,7 +117,7 @@ class TeacherWatch:
 
 @pytest.fixture
 def teacher_graph(ros_graph):
-    def make(**params):
+    def make(joy=True, **params):
         scenario = load_scenario(SCENARIO)
         graph = ros_graph()
         robot = graph.add(PointMassRobot(graph.context, scenario.start_center_m))
@@ -122,7 +126,7 @@ def teacher_graph(ros_graph):
         teacher = graph.add(ScriptedTeacherNode(
             context=graph.context,
             parameter_overrides=[Parameter(k, value=v) for k, v in params.items()]))
-        watch = TeacherWatch(graph.probe('watch', sim_time=True))
+        watch = TeacherWatch(graph.probe('watch', sim_time=True), joy)
         return graph, robot, teacher, watch
     return make
 
@@ -204,3 +208,18 @@ def test_without_a_simulator_it_starts_from_where_the_arm_is(teacher_graph):
                                                  autostart=True, demonstrations=1)
     graph.wait_for(lambda: watch.status.get('state') == 'moving', 20.0, 'moving without a reset')
     assert robot.resets == []
+
+
+def test_the_start_press_waits_for_a_listener_of_the_buttons(teacher_graph):
+    # Nobody subscribes to /spacenav/joy: the teacher waits at the start, then presses once the
+    # subscription has matched its publisher.
+    graph, robot, teacher, watch = teacher_graph(joy=False, autostart=True, demonstrations=1)
+    graph.wait_for(lambda: watch.status.get('state') == 'settling' and robot.resets, 20.0,
+                   'the arm at the start')
+    t0 = robot.time_ns
+    graph.wait_for(lambda: robot.time_ns > t0 + 1.5e9, 10.0, '1.5 s of sim time')
+    assert watch.status['state'] == 'settling'
+    watch.listen()
+    graph.wait_for(lambda: watch.status.get('state') == 'moving', 20.0, 'moving once heard')
+    decoder = ButtonGestures()
+    assert [g for g in (decoder.update(j.buttons) for j in watch.joys) if g] == ['start']

@@ -73,9 +73,8 @@ def record_and_curate(scenario, out, n_demos, params, opts, log, progress):
               w.count_subscribers(SPACENAV_JOY_TOPIC) and
               w.client('trigger', '/scripted_teacher/start_demo').service_is_ready(),
               START_TIMEOUT_S, f'{tag} scripted_teacher', graph)
-        # The teacher's first button press must reach the relay: give the two a moment to
-        # match their endpoints after this node has seen both.
-        time.sleep(1.0)
+        # The teacher presses start only once its twist and buttons have matched a subscriber
+        # (the relay's), however long discovery takes.
         _record(w, graph, session, int(n_demos), tag, log)
         # Free the CPU for the training: the simulator would go on stepping and publishing.
         if opts.processes:

@@ -48,12 +48,14 @@ PARAMETERS = {
     'pause_s': (1.0, 's between demonstrations'),
     'settle_tolerance': (0.005, 'm from the start at which the arm counts as reset'),
     'settle_timeout': (5.0, 's to wait for the simulator and the reset before starting anyway'),
+    'listen_timeout': (30.0, 's to wait for a subscriber of the twist and the buttons (the '
+                             'relay) before pressing start anyway'),
 }
 # Which of them go to the space mouse, the hand (Operator) and the DemonstrationCycle.
 MOUSE = ('linear_scale', 'command_scale', 'full_scale', 'max_counts', 'event_rate_hz',
          'event_jitter', 'noise_counts', 'static_period')
 HAND = ('button_hold_s', 'reaction_s', 'timeout_s')
-CYCLE = ('pause_s', 'settle_tolerance', 'settle_timeout')
+CYCLE = ('pause_s', 'settle_tolerance', 'settle_timeout', 'listen_timeout')
 
 
 class ScriptedTeacherNode(Node):
@@ -99,7 +101,11 @@ class ScriptedTeacherNode(Node):
     def _poll(self):
         ready = self._reset is not None and self._set_params.service_is_ready() and \
             self._reset.service_is_ready()
-        outputs, reset = self._cycle.poll(self._now_ns(), ready)
+        # Matched from the publishers' side: a press before the relay's subscription has
+        # matched would be lost, however long the relay has been in the graph.
+        heard = self._joy_pub.get_subscription_count() > 0 and \
+            self._twist_pub.get_subscription_count() > 0
+        outputs, reset = self._cycle.poll(self._now_ns(), ready, heard)
         if reset:
             self._request_reset()
         for out in outputs:

@@ -157,6 +157,30 @@ def test_cycle_without_a_simulator_or_reset_starts_where_the_arm_is():
     assert cycle.operator.state == op.STATE_STARTING
 
 
+def test_cycle_presses_start_only_once_somebody_listens():
+    # A press before the relay's subscription has matched is lost: the teacher waits at the
+    # start until its topics are heard, and after listen_timeout starts anyway, saying so.
+    cycle, lines = make_cycle(simulator=None, listen_timeout=2.0)
+    cycle.pose(0, [0.5, 0.2])
+    cycle.start(0)
+    cycle.poll(MS, heard=False)
+    cycle.poll(int(1.5e9), heard=False)
+    assert cycle.phase == op.STATE_SETTLING and cycle.operator.state == op.STATE_READY
+    cycle.poll(int(1.6e9), heard=True)
+    assert cycle.operator.state == op.STATE_STARTING
+    assert not [line for level, line in lines if level == 'warn']
+    cycle, lines = make_cycle(simulator=None, listen_timeout=2.0)
+    cycle.pose(0, [0.5, 0.2])
+    cycle.start(int(1e9))
+    cycle.poll(int(2e9), heard=False)            # the wait starts at the start point
+    cycle.poll(int(3.9e9), heard=False)
+    assert cycle.operator.state == op.STATE_READY
+    cycle.poll(int(4.1e9), heard=False)
+    assert cycle.operator.state == op.STATE_STARTING
+    assert lines[-1][0] == 'warn' and 'nobody has listened to the space mouse for 2.1 s' in \
+        lines[-1][1] and 'may not be recorded' in lines[-1][1]
+
+
 def test_cycle_autostarts_its_demonstrations_after_a_pause():
     cycle, _ = make_cycle(autostart=True, pause_s=1.0)
     assert cycle.remaining == 2
@@ -174,7 +198,8 @@ def test_cycle_autostarts_its_demonstrations_after_a_pause():
 
 @pytest.mark.parametrize('kwargs, name', [({'pause_s': 0.0}, 'pause_s'),
                                           ({'first_index': -1}, 'first_index'),
-                                          ({'settle_timeout': -1.0}, 'settle_timeout')])
+                                          ({'settle_timeout': -1.0}, 'settle_timeout'),
+                                          ({'listen_timeout': 0.0}, 'listen_timeout')])
 def test_cycle_checks_its_parameters(kwargs, name):
     with pytest.raises(ConfigError, match=name):
         make_cycle(**kwargs)

@@ -190,12 +190,17 @@ class DemonstrationCycle:
     pause_s, settle_tolerance, settle_timeout : float
         s between demonstrations; m from the start at which the arm counts as there; s to wait
         for the simulator and the arm before starting anyway.
+    listen_timeout : float
+        s to wait, once the arm is at the start, for the space mouse's topics to reach a
+        listener (:meth:`poll`'s ``heard``: the relay) before pressing start anyway, with a
+        warning: a press that nobody hears records nothing.
     log : callable, optional
         ``log(level, line)``, level ``'info'`` or ``'warn'``.
     """
 
     def __init__(self, operator, demonstrations, autostart=False, first_index=0, simulator=None,
-                 pause_s=1.0, settle_tolerance=0.005, settle_timeout=5.0, log=None):
+                 pause_s=1.0, settle_tolerance=0.005, settle_timeout=5.0, listen_timeout=30.0,
+                 log=None):
         self.operator = operator
         self.demonstrations = checks.integer(demonstrations, 'demonstrations')
         self._next_index = checks.integer(first_index, 'first_index', low=0)
@@ -203,6 +208,8 @@ class DemonstrationCycle:
         self.pause_s = checks.positive(pause_s, 'pause_s')
         self.settle_tolerance = checks.positive(settle_tolerance, 'settle_tolerance')
         self.settle_timeout = checks.positive(settle_timeout, 'settle_timeout')
+        self.listen_timeout = checks.positive(listen_timeout, 'listen_timeout')
+        self._settled_ns = None
         self._log = log or (lambda level, line: None)
         self.phase = STATE_IDLE
         self.completed = self.failed = 0
@@ -233,7 +240,7 @@ class DemonstrationCycle:
         self._log('info', f'demonstration {index}: route {route}, start '
                           f'{np.round(start, 4).tolist()}')
         self._await_start = self.simulator is not None
-        self._reset_ns = None
+        self._reset_ns = self._settled_ns = None
         self._set_phase(STATE_RESETTING if self._await_start else STATE_SETTLING, now_ns)
         return index, route
 
@@ -250,8 +257,9 @@ class DemonstrationCycle:
         self._set_phase(STATE_SETTLING, now_ns)
 
     # -- the cycle ---------------------------------------------------------------------------
-    def poll(self, now_ns, reset_ready=False):
-        """Advance to ``now_ns``; ``reset_ready``: the simulator's services are there.
+    def poll(self, now_ns, reset_ready=False, heard=True):
+        """Advance to ``now_ns``; ``reset_ready``: the simulator's services are there;
+        ``heard``: the buttons and the twist reach a listener.
 
         Returns
         -------
@@ -267,7 +275,8 @@ class DemonstrationCycle:
                 self._reset_pending = reset = True
             elif self._elapsed(now_ns) > self.settle_timeout:
                 self.reset_failed(f'no simulator at {self.simulator}', now_ns)
-        if self.phase == STATE_SETTLING and self._settled(now_ns):
+        if self.phase == STATE_SETTLING and self._settled(now_ns) and \
+                self._heard(now_ns, heard):
             self.operator.go(now_ns * 1e-9)
         if not self.busy:
             self._autostart(now_ns)
@@ -307,6 +316,20 @@ class DemonstrationCycle:
             self._log('warn', f'the arm is not at the start {np.round(start, 4).tolist()} after '
                               f'{self.settle_timeout} s; starting from '
                               f'{np.round(self._xy, 4).tolist()}')
+            return True
+        return False
+
+    def _heard(self, now_ns, heard):
+        """Whether to press start: somebody listens, or the wait for a listener is over."""
+        if self._settled_ns is None:
+            self._settled_ns = int(now_ns)
+        if heard:
+            return True
+        waited = (now_ns - self._settled_ns) * 1e-9
+        if waited > self.listen_timeout:
+            self._log('warn', f'nobody has listened to the space mouse for {waited:.1f} s; '
+                              f'starting demonstration {self.operator.index} anyway: it may '
+                              'not be recorded')
             return True
         return False
 
