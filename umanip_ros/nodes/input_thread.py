@@ -5,9 +5,12 @@ from every entity of the node, parameter services included), more than relaying 
 1 kHz input rate a round per message keeps a core busy and queues inputs behind one another; and
 every callback it runs holds the interpreter lock that the input then waits for.
 :class:`InputThread` waits on a wait set that holds only its own subscriptions and timers (as
-``rclpy.wait_for_message`` does for one), takes every message that is there and calls each
-callback in turn; the executor never sees those entities (:class:`NotByTheExecutor`) and keeps
-the rare work (buttons, services).  A guard condition wakes the thread when it is to stop.
+``rclpy.wait_for_message`` does for one), takes one message from each subscription that has
+one and calls its callback, and waits again: a wait returns at once while messages are queued,
+and in the usual round of one message a second take that finds nothing would cost as much as
+the first (at 1 kHz about 2 % of a core in ``scripts/benchmark_relay.py``).  The executor
+never sees those entities (:class:`NotByTheExecutor`) and keeps the rare work (buttons,
+services).  A guard condition wakes the thread when it is to stop.
 """
 
 from contextlib import ExitStack
@@ -120,7 +123,7 @@ class InputThread:
                             timer.callback()
                     for sub in subs:
                         if sub.handle.pointer in ready:
-                            self._take_all(sub)
+                            self._take_one(sub)
         except (InvalidHandle, _rclpy.RCLError, _rclpy.InvalidHandle):
             return      # shutting down: the context or an entity is gone
         except Exception as err:
@@ -133,8 +136,7 @@ class InputThread:
     def _raise_error(self):
         raise self._error
 
-    def _take_all(self, sub):
+    def _take_one(self, sub):
         msg = take_waiting(sub)
-        while msg is not None and not self._stop.is_set():
+        if msg is not None and not self._stop.is_set():
             sub.callback(msg)
-            msg = take_waiting(sub)
