@@ -124,3 +124,26 @@ def test_the_executable_exits_with_the_status_after_the_exit_handlers(
     assert text in getattr(done, stream)
     assert 'run returned' not in done.stderr
     assert marker.read_text() == 'ran'
+
+
+def test_the_executable_reads_the_bags_beside_its_imports(session, tmp_path):
+    """``umanip curate`` (two jobs) reads the bags in a forked child while it imports torch;
+    the outputs are those of reading them itself (``--jobs 1``)."""
+    runs = {}
+    for jobs in ('2', '1'):
+        out = tmp_path / f'jobs_{jobs}'
+        code = ('import sys\n'
+                'from umanip_ros import cli\n'
+                f'sys.argv = ["umanip", "curate", {str(session)!r}, "--out", {str(out)!r}, '
+                f'"--jobs", {jobs!r}, "--no-plots", "--no-raw-policy"]\n'
+                'cli.run()\n')
+        done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                              timeout=300)
+        assert done.returncode == 0, done.stderr
+        report = json.loads((out / 'report.json').read_text())
+        assert report['durations']['read_s'] > 0
+        for key in ('durations', 'outputs', 'jobs'):
+            report.pop(key)
+        runs[jobs] = done.stdout, report, (out / 'keep_mask.csv').read_text()
+    assert 'beside the imports' in runs['2'][0] and 'beside the imports' not in runs['1'][0]
+    assert runs['2'][1:] == runs['1'][1:]

@@ -70,15 +70,33 @@ def _source(args):
 
 
 def cmd_curate(args):
+    params, source = _params(args).validate(), _source(args)
+    # With two jobs the bags are read in a forked child while this process imports torch and
+    # scikit-learn (most of a second of the job's critical path on a 2-core machine).
+    reading = _read_beside_the_imports(args.inputs, params, source) if args.jobs > 1 else None
     from umanip_ros.core.curation.pipeline import curate
-    summary = curate(args.inputs, args.out, _params(args), progress=ProgressPrinter(), log=log,
-                     source=_source(args), train_raw=not args.no_raw_policy,
-                     plots=not args.no_plots, jobs=args.jobs)
+    summary = curate(args.inputs, args.out, params, progress=ProgressPrinter(), log=log,
+                     source=source, train_raw=not args.no_raw_policy, plots=not args.no_plots,
+                     jobs=args.jobs, inputs=None if reading is None else reading.result())
     c = summary['counts']
     log(f'{c["resolved"]} conflict(s) resolved, {c["unresolved"]} unresolved; removed '
         f'{c["removed"]} of {c["samples"]} samples in {summary["durations"]["total_s"]:.1f} s')
     log(f'report: {Path(args.out) / "report.json"}')
     return 0
+
+
+def _read_beside_the_imports(paths, params, source):
+    """The :class:`~umanip_ros.core.forked.ForkedCall` that reads the bags, or None where no
+    fork is safe (then ``curate`` reads them itself)."""
+    from umanip_ros.core import forked
+    if not forked.can_fork():
+        return None
+    return forked.ForkedCall(_read_session, paths, params, source, name='reading the bags')
+
+
+def _read_session(_inbox, paths, params, source):
+    from umanip_ros.core.data import bag_reader
+    return bag_reader.read_session(paths, params.state_names, params.action_names, source)
 
 
 def cmd_export(args):

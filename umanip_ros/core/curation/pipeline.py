@@ -28,7 +28,7 @@ from umanip_ros.core.robot import iiwa7
 
 
 def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True, scenario=None,
-           source=None, root=None, plots=True, jobs=1):
+           source=None, root=None, plots=True, jobs=1, inputs=None):
     """Run the whole pipeline and return a summary dict (also saved in ``report.json``).
 
     Parameters
@@ -59,6 +59,10 @@ def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True,
         outputs are the same as with 1.  Only where :func:`forked.can_fork` allows it: a
         process of one thread (the ``umanip`` command line, not a node) on two cores or more;
         elsewhere the job runs in this process and logs why.
+    inputs : tuple, optional
+        What :func:`bag_reader.read_session` returned for ``paths`` with these ``params``'
+        state and action names, ``source`` and ``root``, read before this call (the command
+        line reads them in a second process while it imports this module); None: read here.
     """
     params = (params or CurationParams()).validate()
     source = source or iiwa7.bag_source()
@@ -66,15 +70,14 @@ def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True,
     durations = {}
     t_all = time.monotonic()
 
-    t = time.monotonic()
     paths = [paths] if isinstance(paths, (str, Path)) else list(paths)
-    bags = bag_reader.find_bags(paths, root)
-    dataset = bag_reader.read_dataset(bags, state_names=tuple(params.state_names),
-                                      action_names=tuple(params.action_names), source=source,
-                                      root=root)
-    durations['read_s'] = time.monotonic() - t
+    where = ' (in a second process, beside the imports)' if inputs is not None else ''
+    if inputs is None:
+        inputs = bag_reader.read_session(paths, params.state_names, params.action_names,
+                                         source, root)
+    bags, dataset, durations['read_s'] = inputs
     log(f'read {len(dataset)} samples in {dataset.n_episodes} demonstrations from '
-        f'{len(bags)} bag(s)')
+        f'{len(bags)} bag(s){where}')
     if root is not None:
         refuse_outside(root, out_dir)
     out = prepare_output(out_dir, [*paths, *bags])

@@ -26,6 +26,7 @@ import os
 from pathlib import Path, PurePath
 import sqlite3
 import struct
+import time
 
 import numpy as np
 from rosbags.highlevel.anyreader import AnyReaderError
@@ -602,3 +603,19 @@ def read_dataset(paths, state_names=DEFAULT_STATE, action_names=DEFAULT_ACTION, 
                              'expected non-idle commands within the time span of the poses')
     return Dataset(np.concatenate(states), np.concatenate(actions), np.concatenate(episodes),
                    np.concatenate(stamps), state_names, action_names, sources)
+
+
+def read_session(paths, state_names=DEFAULT_STATE, action_names=DEFAULT_ACTION, source=None,
+                 root=None):
+    """What a curation reads first: ``(bags, dataset, seconds)``, the bags that ``paths`` name
+    (:func:`find_bags`), their :func:`read_dataset` and the wall time both took.
+
+    A function of its own so that ``umanip curate`` can run it in a second process while it
+    imports torch and scikit-learn (:func:`umanip_ros.core.curation.pipeline.curate`'s
+    ``inputs``).
+    """
+    t = time.monotonic()
+    bags = find_bags(paths, root)
+    dataset = read_dataset(bags, state_names=tuple(state_names),
+                           action_names=tuple(action_names), source=source, root=root)
+    return bags, dataset, time.monotonic() - t
