@@ -8,8 +8,9 @@ samples each, conflicting near the start), so the numbers include real conflict 
 KDE, removal (all passes of the default variant) and retraining the BC policy on what is kept.
 Further rows: the whole ``umanip curate`` command on 10 demonstrations from bags on disk, as a
 user runs it (a new process: start-up, imports, reading, curating, writing the curated bags,
-both policies, plots, report), by wall clock and CPU time (its forked second process
-included), the median of three runs; the same with ``--jobs 1`` (everything in one process) and
+both policies, plots, report), by wall clock and CPU time (its forked processes included: the
+one that reads the bags during the imports, the one beside the curation), the median of three
+runs; the same with ``--jobs 1`` (everything in one process) and
 with ``--no-plots --no-raw-policy``; one more demonstration added to a curated session
 with ``warm_start`` (what the live feedback of the coach pays per demonstration); and the
 inference time of one policy step.
@@ -166,9 +167,9 @@ def main():
         r = spawn(kind)
         results[kind + '_10_demos'] = r
         print(f'\numanip curate {" ".join(r["options"])} on 10 demonstrations from bags '
-              f'({r["samples"]} samples), a new process, {r["jobs"]} process(es) at work, median '
-              f'of {len(r["walls_s"])} runs {r["walls_s"]}: {r["wall_s"]:.2f} s wall clock, '
-              f'{r["cpu_s"]:.2f} s CPU; stages (wall): {r["durations"]}', flush=True)
+              f'({r["samples"]} samples), a new process, {r["jobs"]} process(es) after '
+              f'reading, median of {len(r["walls_s"])} runs {r["walls_s"]}: {r["wall_s"]:.2f} s '
+              f'wall clock, {r["cpu_s"]:.2f} s CPU; stages (wall): {r["durations"]}', flush=True)
     r = spawn('warm')
     results['warm_start'] = r
     print(f'one more demonstration ({r["demonstrations"]}th, {r["samples"]} samples in all) '
