@@ -48,8 +48,7 @@ PARAMETERS = {
     'pause_s': (1.0, 's between demonstrations'),
     'settle_tolerance': (0.005, 'm from the start at which the arm counts as reset'),
     'settle_timeout': (5.0, 's to wait for the simulator and the reset before starting anyway'),
-    'listen_timeout': (30.0, 's to wait for a subscriber of the twist and the buttons (the '
-                             'relay) before pressing start anyway'),
+    'listen_timeout': (30.0, 's to wait for a listener (the relay) before pressing start anyway'),
 }
 # Which of them go to the space mouse, the hand (Operator) and the DemonstrationCycle.
 MOUSE = ('linear_scale', 'command_scale', 'full_scale', 'max_counts', 'event_rate_hz',
@@ -64,7 +63,6 @@ class ScriptedTeacherNode(Node):
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
         p = declare_parameters(self, PARAMETERS)
-        period = 1.0 / checks.positive(p['poll_rate_hz'], 'poll_rate_hz')
         n_demos = checks.integer(p['demonstrations'], 'demonstrations', low=0)
         self._cycle = scripted_cycle(
             load_scenario(p['scenario']), None if p['seed'] < 0 else p['seed'], n_demos or None,
@@ -76,11 +74,10 @@ class ScriptedTeacherNode(Node):
         self._status_pub = self.create_publisher(String, '~/status', LATCHED)
         self.create_subscription(PoseStamped, POSE_TOPIC, self._on_pose, qos_profile_sensor_data)
         self.create_service(Trigger, '~/start_demo', self._on_start_demo)
-        self._set_params = self._reset = None
-        if p['sim_node']:
-            self._set_params = self.create_client(SetParameters, f'{p["sim_node"]}/set_parameters')
-            self._reset = self.create_client(Trigger, f'{p["sim_node"]}/reset')
-        self.create_timer(period, self._poll)
+        sim = p['sim_node']   # '': no simulator to reset, and no clients
+        self._set_params = sim and self.create_client(SetParameters, f'{sim}/set_parameters')
+        self._reset = sim and self.create_client(Trigger, f'{sim}/reset')
+        self.create_timer(1.0 / checks.positive(p['poll_rate_hz'], 'poll_rate_hz'), self._poll)
         self._publish_status()
 
     def _now_ns(self):
@@ -99,12 +96,10 @@ class ScriptedTeacherNode(Node):
         return response
 
     def _poll(self):
-        ready = self._reset is not None and self._set_params.service_is_ready() and \
+        ready = bool(self._reset) and self._set_params.service_is_ready() and \
             self._reset.service_is_ready()
-        # Matched from the publishers' side: a press before the relay's subscription has
-        # matched would be lost, however long the relay has been in the graph.
-        heard = self._joy_pub.get_subscription_count() > 0 and \
-            self._twist_pub.get_subscription_count() > 0
+        # Matched by the publishers: before, a press is lost however long the relay has run.
+        heard = all(pub.get_subscription_count() for pub in (self._joy_pub, self._twist_pub))
         outputs, reset = self._cycle.poll(self._now_ns(), ready, heard)
         if reset:
             self._request_reset()
@@ -124,8 +119,7 @@ class ScriptedTeacherNode(Node):
     def _on_params_set(self, future):
         result = future.result()
         if result is not None and result.results[0].successful:
-            self._reset.call_async(Trigger.Request()).add_done_callback(self._on_reset)
-            return
+            return self._reset.call_async(Trigger.Request()).add_done_callback(self._on_reset)
         reason = 'no reply' if result is None else result.results[0].reason
         self._reset_failed(f': start_xy not set ({reason})')
 

@@ -175,7 +175,7 @@ def test_umanip_curate_takes_the_topic_names(tmp_path, capsys, monkeypatch):
                         lambda *a, **kw: seen.update(kw) or 1 / 0)
     with pytest.raises(ZeroDivisionError):
         cli.main(['curate', 'x', '--out', 'y', '--command-topic', '/a', '--pose-topic', '/b',
-                  '--joint-topic', '/c'])
+                  '--joint-topic', '/c', '--jobs', '1'])   # one job: curate itself reads
     source = seen['source']
     assert source.topics() == {'command_topic': '/a', 'pose_topic': '/b', 'joint_topic': '/c'}
     assert source.joint_names == iiwa7.JOINT_NAMES and source.kinematics is iiwa7.pose_fields
