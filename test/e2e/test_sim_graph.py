@@ -85,7 +85,14 @@ def test_teacher_demonstrations_reach_the_goal_without_contact(node_processes, t
     executor = MultiThreadedExecutor(num_threads=2, context=context)
     watch = Watch(context)
     executor.add_node(watch)
-    spinner = threading.Thread(target=executor.spin, daemon=True)
+    # Spun in short rounds until the test is done: shutting an executor down under spin()
+    # races with its wait set.
+    stop = threading.Event()
+
+    def spin():
+        while not stop.is_set() and context.ok():
+            executor.spin_once(timeout_sec=0.05)
+    spinner = threading.Thread(target=spin, daemon=True)
     spinner.start()
     try:
         deadline = time.monotonic() + 120.0
@@ -104,8 +111,9 @@ def test_teacher_demonstrations_reach_the_goal_without_contact(node_processes, t
             poses = np.array(watch.poses)
             routes = dict(watch.routes)
     finally:
-        executor.shutdown(timeout_sec=2.0)
+        stop.set()
         spinner.join(timeout=5.0)
+        executor.shutdown(timeout_sec=2.0)
         watch.destroy_node()
         context.try_shutdown()
 
@@ -123,14 +131,12 @@ def test_teacher_demonstrations_reach_the_goal_without_contact(node_processes, t
     # A relay that held poses back (a deep queue, 4 times faster than real time on a busy
     # machine) acted on old ones: 6-9 mm, and now and then the stylus on the table.
     assert np.abs(poses[:, 2] - scenario.height).max() < 0.006
-    # The relay recorded the demonstrations whose start press it heard: the teacher starts at
-    # once, so the first press may come before the two have found each other (the demo waits for
-    # that; here the second demonstration is recorded at least).  The stop press reaches the
-    # relay a moment after the teacher's status.
+    # The relay recorded every demonstration: the teacher presses start only once its topics
+    # have matched the relay's subscriptions, however soon after start-up it begins.  The stop
+    # press reaches the relay a moment after the teacher's status.
     deadline = time.monotonic() + 10.0
-    while not list((tmp_path / 'demos').glob('demo_*/metadata.yaml')):
+    while len(list((tmp_path / 'demos').glob('demo_*/metadata.yaml'))) < DEMONSTRATIONS:
         assert time.monotonic() < deadline, logs(tmp_path)
         time.sleep(0.1)
-    time.sleep(0.5)
     dataset = bag_reader.read_dataset(tmp_path / 'demos')
-    assert 1 <= dataset.n_episodes <= DEMONSTRATIONS and len(dataset) > 500
+    assert dataset.n_episodes == DEMONSTRATIONS and len(dataset) > 500
