@@ -12,13 +12,16 @@ import json
 import os
 import subprocess
 import sys
+import threading
+from types import SimpleNamespace
 
+import numpy as np
 import pytest
 
 from umanip_ros import demo
-from umanip_ros.core.errors import ConfigError
+from umanip_ros.core.errors import ConfigError, UmanipError
 from umanip_ros.core.task.scenario import load_scenario
-from umanip_ros.demo import graph
+from umanip_ros.demo import graph, phases
 
 SCENARIO = 'one_obstacle'
 DEMOS = 3
@@ -43,6 +46,40 @@ def test_the_demo_sets_its_own_domain(monkeypatch):
     assert demo.set_ros_environment() in demo.DOMAIN_IDS
     with pytest.raises(ConfigError, match='--domain-id'):
         demo.set_ros_environment(300)
+
+
+class _NoPoses:
+    """A watcher that answers every call and sees no pose: the arm never reaches the start."""
+
+    def __init__(self):
+        self.lock = threading.Lock()
+        self.xy, self.pose_s, self.trial = None, -1.0, None
+
+    def enable(self, node, on):
+        pass
+
+    def set_parameters(self, node, **values):
+        pass
+
+    def trigger(self, name, timeout_s=None):
+        return SimpleNamespace(success=True, message='')
+
+    def now_s(self):
+        return self.pose_s
+
+
+def test_a_trial_that_never_starts_says_what_the_watcher_saw(monkeypatch):
+    monkeypatch.setattr(phases, 'CALL_TIMEOUT_S', 0.05)
+    alive = SimpleNamespace(check_alive=lambda: None)
+    watcher = _NoPoses()
+    start = np.array([0.5, -0.18])
+    with pytest.raises(UmanipError, match='the arm at the start .*: nothing after 0.05 s of '
+                                          'wall time; no pose on /lbr/state/pose has come'):
+        phases._run_trial(watcher, alive, load_scenario(SCENARIO), start, '[t]')
+    watcher.xy, watcher.pose_s = np.array([0.6, 0.0]), 3.0
+    with pytest.raises(UmanipError, match=r'the latest pose: \[0.6 0. \] at sim time 3.00 s, '
+                                          r'the reset at 3.00 s'):
+        phases._run_trial(watcher, alive, load_scenario(SCENARIO), start, '[t]')
 
 
 @pytest.mark.slow

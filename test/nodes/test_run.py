@@ -42,6 +42,9 @@ class Busy(Node):
     def _tick(self, where):
         if FAIL == where:
             raise RuntimeError(f'a callback failed in the {where}')
+        if FAIL == 'rcl' and where == 'input thread':     # an rcl error, not at shutdown
+            from rclpy.impl.implementation_singleton import rclpy_implementation
+            raise rclpy_implementation.RCLError('an rcl call failed in the input thread')
         self.pub.publish(String(data='tick'))
 
     def destroy_node(self):
@@ -78,15 +81,20 @@ def test_a_stop_signal_stops_spinning_then_destroys_then_shuts_down(sig):
     assert 'Traceback' not in out, out
 
 
-@pytest.mark.parametrize('where', ['executor', 'input thread'])
-def test_a_failing_callback_still_shows_its_traceback_and_exits_1(where):
+@pytest.mark.parametrize('where, error', [
+    ('executor', 'RuntimeError: a callback failed in the executor'),
+    ('input thread', 'RuntimeError: a callback failed in the input thread'),
+    # An rcl error ends the input thread quietly only while the node shuts down.
+    ('rcl', 'RCLError: an rcl call failed in the input thread'),
+])
+def test_a_failing_callback_still_shows_its_traceback_and_exits_1(where, error):
     proc = _start(fail=where)
     try:
         out = proc.communicate(timeout=60)[0]
     finally:
         proc.kill()
     assert proc.returncode == 1, out
-    assert f'RuntimeError: a callback failed in the {where}' in out, out
+    assert error in out, out
     # The node and the context were shut down in order before the error was raised.
     assert 'destroyed; context ok: True' in out, out
 

@@ -18,7 +18,7 @@ import numpy as np
 from umanip_ros.core.curation.coach import DETECTION
 from umanip_ros.core.curation.feedback import coach_entry
 from umanip_ros.core.data import bag_reader
-from umanip_ros.core.data.schema import SPACENAV_JOY_TOPIC
+from umanip_ros.core.data.schema import POSE_TOPIC, SPACENAV_JOY_TOPIC
 from umanip_ros.core.errors import UmanipError
 from umanip_ros.core.evaluation.pointmass import evaluation_starts
 from umanip_ros.core.evaluation.results import train_mdn
@@ -185,8 +185,15 @@ def _run_trial(w, graph, scenario, start, tag):
             return w.xy is not None and w.pose_s > reset_s and \
                 np.linalg.norm(w.xy - start) <= SETTLE_TOLERANCE_M
 
-    _wait(settled, CALL_TIMEOUT_S, f'{tag} the arm at the start {np.round(start, 4)}', graph,
-          poll_s=0.005)
+    try:
+        _wait(settled, CALL_TIMEOUT_S, f'{tag} the arm at the start {np.round(start, 4)}', graph,
+              poll_s=0.005)
+    except UmanipError as err:
+        with w.lock:
+            seen = (f'no pose on {POSE_TOPIC} has come' if w.xy is None else
+                    f'the latest pose: {np.round(w.xy, 4)} at sim time {w.pose_s:.2f} s, the '
+                    f'reset at {reset_s:.2f} s')
+        raise UmanipError(f'{err}; {seen}') from None
     with w.lock:
         trial = Trial(scenario, start, w.pose_s)
         w.trial = trial

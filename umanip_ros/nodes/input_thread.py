@@ -124,14 +124,19 @@ class InputThread:
                     for sub in subs:
                         if sub.handle.pointer in ready:
                             self._take_one(sub)
-        except (InvalidHandle, _rclpy.RCLError, _rclpy.InvalidHandle):
-            return      # shutting down: the context or an entity is gone
+        except (InvalidHandle, _rclpy.RCLError, _rclpy.InvalidHandle) as err:
+            if self._stop.is_set() or not self._node.context.ok():
+                return      # shutting down: the context or an entity is gone
+            self._fail(err)     # not shutting down: a silent end would leave the node deaf
         except Exception as err:
-            # A callback failed: whatever executor spins the node raises it, as it would raise
-            # one of its own callbacks' errors, so the node stops with the traceback instead of
-            # living on without its input.
-            self._error = err
-            self._failed.trigger()
+            self._fail(err)
+
+    def _fail(self, err):
+        # A callback (or rcl) failed: whatever executor spins the node raises it, as it would
+        # raise one of its own callbacks' errors, so the node stops with the traceback instead
+        # of living on without its input.
+        self._error = err
+        self._failed.trigger()
 
     def _raise_error(self):
         raise self._error
