@@ -155,6 +155,13 @@ def evaluate_policies(scenario, out, models, n_trials, opts, log):
                         plane_z=float(scenario.height))
             _wait(lambda: w.client('set_bool', '/policy/enable').service_is_ready(),
                   START_TIMEOUT_S, f'{tag} /policy/enable', graph)
+            # The poses must reach this node before the first reset: the unpaced simulator
+            # runs on meanwhile, and an arm at rest drifts (about 5 mm a minute of sim time), so
+            # a reset made before discovery had finished could be minutes of sim time old, and
+            # out of the settle tolerance, when the first pose arrived (2 to 3 in 30 new
+            # graphs did that here).
+            _wait(lambda: w.now_s() >= 0, START_TIMEOUT_S, f'{tag} a pose on {POSE_TOPIC}',
+                  graph)
             trials = []
             wall0, sim0 = time.monotonic(), w.now_s()
             for k, start in enumerate(starts):
