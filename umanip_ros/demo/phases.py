@@ -158,8 +158,7 @@ def evaluate_policies(scenario, out, models, n_trials, opts, log):
             # The poses must reach this node before the first reset: the unpaced simulator
             # runs on meanwhile, and an arm at rest drifts (about 5 mm a minute of sim time), so
             # a reset made before discovery had finished could be minutes of sim time old, and
-            # out of the settle tolerance, when the first pose arrived (2 to 3 in 30 new
-            # graphs did that here).
+            # out of the settle tolerance, when the first pose arrived.
             _wait(lambda: w.now_s() >= 0, START_TIMEOUT_S, f'{tag} a pose on {POSE_TOPIC}',
                   graph)
             trials = []

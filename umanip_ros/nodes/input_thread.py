@@ -7,10 +7,10 @@ every callback it runs holds the interpreter lock that the input then waits for.
 :class:`InputThread` waits on a wait set that holds only its own subscriptions and timers (as
 ``rclpy.wait_for_message`` does for one), takes one message from each subscription that has
 one and calls its callback, and waits again: a wait returns at once while messages are queued,
-and in the usual round of one message a second take that finds nothing would cost as much as
-the first (at 1 kHz about 2 % of a core in ``scripts/benchmark_relay.py``).  The executor
-never sees those entities (:class:`NotByTheExecutor`) and keeps the rare work (buttons,
-services).  A guard condition wakes the thread when it is to stop.
+so a backlog is worked through in order, and a backlog on one subscription (poses) never holds
+up the next message of another (an input).  The executor never sees those entities
+(:class:`NotByTheExecutor`) and keeps the rare work (buttons, services).  A guard condition
+wakes the thread when it is to stop.
 """
 
 from contextlib import ExitStack
