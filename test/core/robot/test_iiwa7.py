@@ -196,6 +196,33 @@ def test_orientation_error_is_the_relative_rotation_vector():
     assert np.linalg.norm(iiwa7.orientation_error(np.eye(3), half_turn)) == pytest.approx(math.pi)
 
 
+def test_orientation_error_holds_near_a_half_turn_in_every_form():
+    """Within 1e-3 .. 1e-11 rad of pi the cosine of the angle rounds towards -1, and the closed
+    form, which lost the angle there before, must not be used: the batched, single and float
+    forms all give the relative rotation."""
+    a = Rotation.random(300, random_state=6)
+    axes = Rotation.random(300, random_state=7).as_rotvec()
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    angles = math.pi - 10.0 ** -np.arange(3, 12).repeat(34)[:300]
+    b = Rotation.from_rotvec(axes * angles[:, None]) * a
+    expected = b * a.inv()
+
+    def off(vectors):   # the angle between each result's rotation and the expected one
+        return (Rotation.from_rotvec(np.atleast_2d(vectors)) * expected.inv()).magnitude()
+
+    ra, rb = a.as_matrix(), b.as_matrix()
+    assert off(iiwa7.orientation_error(ra, rb)).max() < 1e-9
+    single = [iiwa7.orientation_error(ra[i], rb[i]) for i in range(300)]
+    rows = [iiwa7.orientation_error_rows(ra[i].tolist(), rb[i].tolist()) for i in range(300)]
+    assert off(single).max() < 1e-9 and off(rows).max() < 1e-9
+    np.testing.assert_allclose(
+        [iiwa7.orientation_error_rows(x.tolist(), y.tolist()) for x, y in
+         zip(Rotation.random(50, random_state=8).as_matrix(),
+             Rotation.random(50, random_state=9).as_matrix())],
+        iiwa7.orientation_error(Rotation.random(50, random_state=8).as_matrix(),
+                                Rotation.random(50, random_state=9).as_matrix()), atol=1e-9)
+
+
 def test_bad_joint_positions_raise():
     with pytest.raises(DataError, match='q'):
         iiwa7.forward_kinematics(np.zeros(6))

@@ -263,6 +263,51 @@ def quaternion_to_matrix(quat):
         [2.0 * (x * z - y * w), 2.0 * (y * z + x * w), 1.0 - 2.0 * (x * x + y * y)]])
 
 
+#: Rotations whose angle's cosine is below this (beyond about 177.4 degrees) have their
+#: logarithm from scipy: nearer pi the closed form's axis and angle are lost in rounding.
+NEAR_PI_COS = -0.999
+
+
+def quaternion_rows(quat):
+    """:func:`quaternion_to_matrix` of 4 plain floats (x, y, z, w), as three row lists: the
+    senders' path, a pose at a time, where numpy's cost per call is most of the work.
+
+    Raises
+    ------
+    DataError
+        The quaternion is not 4 finite numbers of non-zero norm.
+    """
+    x, y, z, w = quat
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    if not math.isfinite(norm) or norm < 1e-9:
+        raise DataError(f'quaternion: expected 4 finite numbers (x, y, z, w) of non-zero norm, '
+                        f'got {list(quat)!r}')
+    x, y, z, w = x / norm, y / norm, z / norm, w / norm
+    return [[1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - z * w), 2.0 * (x * z + y * w)],
+            [2.0 * (x * y + z * w), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - x * w)],
+            [2.0 * (x * z - y * w), 2.0 * (y * z + x * w), 1.0 - 2.0 * (x * x + y * y)]]
+
+
+def orientation_error_rows(rotation, target):
+    """:func:`orientation_error` of one rotation and target given as row lists (3 x 3 floats),
+    as a tuple of three floats."""
+    (r0, r1, r2), (t0, t1, t2) = rotation, target       # relative = target @ rotation.T
+    a, b, c = (t0[0] * r[0] + t0[1] * r[1] + t0[2] * r[2] for r in (r0, r1, r2))
+    d, e, f = (t1[0] * r[0] + t1[1] * r[1] + t1[2] * r[2] for r in (r0, r1, r2))
+    g, h, i = (t2[0] * r[0] + t2[1] * r[1] + t2[2] * r[2] for r in (r0, r1, r2))
+    vee = (0.5 * (h - f), 0.5 * (c - g), 0.5 * (d - b))
+    cos = min(1.0, max(-1.0, (a + e + i - 1.0) / 2.0))
+    if cos < NEAR_PI_COS:
+        relative = np.array([[a, b, c], [d, e, f], [g, h, i]])
+        return tuple(Rotation.from_matrix(relative).as_rotvec().tolist())
+    angle = math.acos(cos)
+    sin = math.sin(angle)
+    if sin < 1e-9:
+        return vee
+    k = angle / sin
+    return (vee[0] * k, vee[1] * k, vee[2] * k)
+
+
 def jacobian(q):
     """Geometric Jacobian of ``lbr_link_ee`` in the base frame.
 
@@ -283,7 +328,8 @@ def orientation_error(rotation, target):
     """Rotation vector (..., 3) that turns ``rotation`` into ``target``, in the base frame.
 
     The logarithm of ``target @ rotation.T``, in closed form (the controller calls this every
-    cycle); angles near pi, where the closed form loses the axis, go to scipy.
+    cycle); angles near pi (cosine below ``NEAR_PI_COS``), where the closed form loses the
+    axis and, with a cosine that rounds to -1, the angle, go to scipy.
     """
     relative = np.asarray(target) @ np.swapaxes(np.asarray(rotation), -1, -2)
     if relative.ndim == 2:
@@ -296,7 +342,7 @@ def orientation_error(rotation, target):
     small = sin < 1e-9
     scale = np.where(small, 1.0, angle / np.where(small, 1.0, sin))
     result = vee * scale[..., None]
-    near_pi = small & (cos < 0.0)
+    near_pi = cos < NEAR_PI_COS
     if np.any(near_pi):
         flat = Rotation.from_matrix(relative[near_pi].reshape(-1, 3, 3)).as_rotvec()
         result[near_pi] = flat
@@ -307,12 +353,12 @@ def _log_one(relative):
     (a, b, c), (d, e, f), (g, h, i) = relative.tolist()
     vee = (0.5 * (h - f), 0.5 * (c - g), 0.5 * (d - b))
     cos = min(1.0, max(-1.0, (a + e + i - 1.0) / 2.0))
+    if cos < NEAR_PI_COS:
+        return Rotation.from_matrix(relative).as_rotvec()
     angle = math.acos(cos)
     sin = math.sin(angle)
     if sin < 1e-9:
-        if cos > 0.0:
-            return np.array(vee)
-        return Rotation.from_matrix(relative).as_rotvec()
+        return np.array(vee)
     return np.array(vee) * (angle / sin)
 
 
