@@ -14,6 +14,9 @@ robot; ``--sender thread`` puts it beside the receiver in this process); it publ
 base frame and the poses on its plane with the tool down, so that nothing is held and its
 command carries the number unchanged) and ``/lbr/state/pose`` at ``--pose-rate`` (100 Hz).
 
+Each round streams ``--duration / --rounds`` s (10 s by default, about a demonstration's
+length, so that a cost that grows over a recording shows).
+
 First, for ``MACHINE_CHECK_S`` (5 s), a loop that only sleeps 1 ms counts how often and how
 long the machine holds it up by more than 5 ms: the floor under any latency measured after.
 
@@ -69,8 +72,9 @@ TARGETS = ('echo', 'relay')
 def parse_args(argv):
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--rate', type=float, default=1000.0, help='input rate in Hz (1000)')
-    parser.add_argument('--duration', type=float, default=12.0,
-                        help='seconds of input through each target, all rounds together (12)')
+    parser.add_argument('--duration', type=float, default=30.0,
+                        help='seconds of input through each target, all rounds together (30: '
+                             'rounds of 10 s, a demonstration\'s length)')
     parser.add_argument('--rounds', type=int, default=3,
                         help='rounds of echo then relay, each streaming duration / rounds (3)')
     parser.add_argument('--pose-rate', type=float, default=100.0, help='pose rate in Hz (100)')
@@ -141,10 +145,10 @@ class Sender:
         if self.records:
             wait_until(lambda: self.start.service_is_ready() and self.stop.service_is_ready(),
                        'the relay\'s services')
-        # Two subscribers of the input (the target and the receiver); the relay has two of the
-        # poses (its hold's and its bag's), the echo none.
+        # Two subscribers of the input (the target and the receiver); the relay has one of the
+        # poses (for its hold and its bag), the echo none.
         wait_until(lambda: self.twist_pub.get_subscription_count() >= 2
-                   and self.pose_pub.get_subscription_count() >= 2 * self.records,
+                   and self.pose_pub.get_subscription_count() >= self.records,
                    'the target\'s subscriptions')
 
     def call(self, client, timeout_s=PROCESS_TIMEOUT_S):

@@ -38,6 +38,7 @@ from umanip_ros.nodes.teleop_relay import TeleopRelay
 
 RELAY = 'umanip_ros.nodes.teleop_relay'
 SERVICES = ('start_demo', 'stop_demo', 'discard_demo')
+SETTLE_S = 0.2
 
 
 class Probe:
@@ -67,8 +68,7 @@ class Probe:
     def wait_ready(self, timeout=30.0):
         self.graph.wait_for(
             lambda: all(c.service_is_ready() for c in self.clients.values())
-            # two pose subscriptions: the hold's (the latest pose) and the bag's
-            and self.twist.get_subscription_count() > 0 and self.pose.get_subscription_count() > 1
+            and self.twist.get_subscription_count() > 0 and self.pose.get_subscription_count() > 0
             and self.joy.get_subscription_count() > 0 and self.node.count_publishers(
                 COMMAND_TOPIC) > 0, timeout, 'the relay to be discovered')
 
@@ -111,6 +111,8 @@ def relay_graph(ros_graph, tmp_path):
         # Without a pose the relay sends zero: give it one.
         graph.wait_for(lambda: probe.send_pose(0.5) or relay._relay.sender.rotation is not None,
                        5.0, 'the relay to take a pose')
+        # A pose sent a poll before may still be on its way: let it land before a test records.
+        time.sleep(SETTLE_S)
         return graph, relay, probe
     return make
 
@@ -444,8 +446,7 @@ def test_poses_travel_as_bytes_and_others_are_read_and_recorded_in_plain_cdr(rel
     optioned = b'\x00\x01\x00\x01' + serialize_message(
         convert.array_to_pose([0.6, 0.0, 0.3, *TOOL_DOWN_QUAT], 2))[4:]
     for data in (plain, optioned):
-        relay._pose_callback(True)(data)    # the hold's subscription
-        relay._pose_callback(False)(data)   # the recording's
+        relay._on_pose(data)        # the hold's and the recording's subscription
     assert relay.stats['bad_poses'] == 0 and relay.stats['poses'] == 2
     assert relay._relay.sender.rotation is not None
     assert probe.call('stop_demo').success

@@ -107,23 +107,30 @@ class InputThread:
                 in_use.enter_context(self._wake)
                 wait_set = _rclpy.WaitSet(len(subs), 1, len(timers), 0, 0, 0,
                                           self._node.context.handle)
+                # The handles and their pointers once: a round costs what rcl does, little more.
+                sub_handles = [(sub.handle, sub.handle.pointer, sub) for sub in subs]
+                timer_handles = [(timer.handle, timer.handle.pointer, timer) for timer in timers]
                 while not self._stop.is_set():
                     wait_set.clear_entities()
-                    for sub in subs:
-                        wait_set.add_subscription(sub.handle)
-                    for timer in timers:
-                        wait_set.add_timer(timer.handle)
+                    for handle, _, _ in sub_handles:
+                        wait_set.add_subscription(handle)
+                    for handle, _, _ in timer_handles:
+                        wait_set.add_timer(handle)
                     wait_set.add_guard_condition(self._wake)
                     wait_set.wait(WAIT_NS)
-                    due = wait_set.get_ready_entities('timer')
+                    if timer_handles:
+                        due = wait_set.get_ready_entities('timer')
+                        for handle, pointer, timer in timer_handles:
+                            if pointer in due and handle.is_timer_ready():
+                                handle.call_timer()
+                                timer.callback()
                     ready = wait_set.get_ready_entities('subscription')
-                    for timer in timers:
-                        if timer.handle.pointer in due and timer.handle.is_timer_ready():
-                            timer.handle.call_timer()
-                            timer.callback()
-                    for sub in subs:
-                        if sub.handle.pointer in ready:
-                            self._take_one(sub)
+                    for handle, pointer, sub in sub_handles:
+                        if pointer in ready:
+                            # In use for the whole loop (above): no handle context per message.
+                            taken = handle.take_message(sub.msg_type, sub.raw)
+                            if taken is not None and not self._stop.is_set():
+                                sub.callback(taken[0])
         except (InvalidHandle, _rclpy.RCLError, _rclpy.InvalidHandle) as err:
             if self._stop.is_set() or not self._node.context.ok():
                 return      # shutting down: the context or an entity is gone
@@ -140,8 +147,3 @@ class InputThread:
 
     def _raise_error(self):
         raise self._error
-
-    def _take_one(self, sub):
-        msg = take_waiting(sub)
-        if msg is not None and not self._stop.is_set():
-            sub.callback(msg)

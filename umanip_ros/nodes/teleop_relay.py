@@ -31,13 +31,13 @@ NODE_NAME = 'teleop_relay'
 WARN_THROTTLE_S = 5.0
 # The writer closes a bag in milliseconds; this only bounds a service call on a dead disk.
 CLOSE_TIMEOUT_S = 30.0
-# Commands reliable depth 1, like the FRI driver's subscription.  The input and the bag's poses 1 s
-# deep, so that a relay held up by a busy machine catches up instead of losing them from the bag;
-# the hold takes the latest pose only (a subscription of its own), never a backlog worked through.
+# Commands reliable depth 1, like the FRI driver's subscription.  The input and the poses 1 s deep,
+# so that a relay held up by a busy machine catches up instead of losing them from the bag.  One
+# subscription takes the poses for the hold and the bag: after a hold-up, the hold works through
+# the queued poses (one a round, among the inputs) and is current again within a few rounds.
 COMMAND_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 INPUT_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 POSE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
-FEEDBACK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 #: GIL switch interval (Python's default 5 ms): the longest a new input waits for the writer.
 SWITCH_INTERVAL_S = 0.0005
 PARAMETERS = {**RELAY_PARAMETERS, **SENDER_PARAMETERS}
@@ -65,9 +65,7 @@ class TeleopRelay(Node):
         # the executor has buttons and services.
         self._input = InputThread(self, name='relay-input')
         self._input.subscribe(Twist, SPACENAV_TWIST_TOPIC, self._on_twist, INPUT_QOS, raw=True)
-        for feedback, profile in ((True, FEEDBACK_QOS), (False, POSE_QOS)):
-            self._input.subscribe(PoseStamped, POSE_TOPIC, self._pose_callback(feedback), profile,
-                                  raw=True)
+        self._input.subscribe(PoseStamped, POSE_TOPIC, self._on_pose, POSE_QOS, raw=True)
         self._input.timer(period, self._on_timer)
         self.create_subscription(Joy, SPACENAV_JOY_TOPIC, self._on_joy, 10,
                                  callback_group=relay_group)
@@ -102,9 +100,8 @@ class TeleopRelay(Node):
         if self._relay.status in ZERO_REASONS:
             self._warn(POSE_TOPIC, f'{ZERO_REASONS[self._relay.status]}: sending zero')
 
-    def _pose_callback(self, feedback):   # the hold's latest pose, or every pose for the bag
-        return lambda data: self._warn(POSE_TOPIC, self._relay.pose(
-            *wire.pose_stamped_from_bytes(data), feedback=feedback, record=not feedback))
+    def _on_pose(self, data):
+        self._warn(POSE_TOPIC, self._relay.pose(*wire.pose_stamped_from_bytes(data)))
 
     def _on_joy(self, msg):
         done = self._relay.buttons(msg.buttons)

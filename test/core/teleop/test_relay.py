@@ -39,14 +39,27 @@ def test_inputs_go_out_at_once_ticks_repeat_them_until_stale(tmp_path):
         # Full deflection is 0.1 m/s (linear_scale 0.1); vz is not the teacher's.
         assert relay.input([0.5, 0.2, 0.3, 0.0, 0.0, 0.0]) is None
         np.testing.assert_allclose(sent[-1], [0.05, 0.02, 0, 0, 0, 0], atol=1e-12)
+        # The first tick after an input records the command but does not send it again: the
+        # input went out since the last tick.  The next one repeats it.
+        session.start()
+        clock['now'] = 40 * MS
+        n_sent = len(sent)
+        assert relay.tick() is False and len(sent) == n_sent
         clock['now'] = 50 * MS
-        assert relay.tick() is False and np.allclose(sent[-1], sent[-2])
+        assert relay.tick() is False and len(sent) == n_sent + 1
+        np.testing.assert_allclose(sent[-1], sent[-2], atol=1e-12)
+        assert session.counts()[0] == 2                                 # both ticks recorded
         clock['now'] = 200 * MS
         assert relay.tick() is True and not np.any(sent[-1])             # stale: zero, once
         assert relay.tick() is False
         problem = relay.input([np.nan, 0, 0, 0, 0, 0])
         assert 'sending zero' in problem and not np.any(sent[-1])
-        assert relay.stats == {'inputs': 3, 'bad_inputs': 1, 'published': 6, 'poses': 0,
+        # An input that goes stale before the next tick: the tick's zero goes out at once.
+        relay.input([0.5, 0.2, 0.0, 0.0, 0.0, 0.0])
+        n_sent = len(sent)
+        clock['now'] = 400 * MS
+        assert relay.tick() is True and len(sent) == n_sent + 1 and not np.any(sent[-1])
+        assert relay.stats == {'inputs': 4, 'bad_inputs': 1, 'published': 8, 'poses': 0,
                                'bad_poses': 0}
     finally:
         session.close()

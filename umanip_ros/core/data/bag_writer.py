@@ -23,7 +23,7 @@ from rosbags.serde import SerdeError
 from rosbags.typesys import TypesysError
 
 from umanip_ros.core.data.bag_reader import checked_metadata, METADATA, one_line, READ_ERRORS
-from umanip_ros.core.data.cdr import twist_to_cdr
+from umanip_ros.core.data.cdr import finite_floats, twist_to_cdr
 from umanip_ros.core.data.schema import (
     bag_name, COMMAND_TOPIC, COMMAND_TYPE, CURATED_KEY, DEFAULT_STORAGE, OFFERED_QOS,
     ONE_DEMONSTRATION_KEY, POSE_FRAME, POSE_TOPIC, POSE_TYPE, ROS_DISTRO, storage_plugin,
@@ -213,7 +213,7 @@ class DemoBagWriter:
 
     def write_command(self, t_ns, twist6):
         """Write a velocity command (``vx vy vz wx wy wz``) logged at ``t_ns``."""
-        self._command(_stamp(t_ns), _vector(twist6, 6, 'twist6').tolist())
+        self._command(_stamp(t_ns), finite_floats(twist6, 6, 'twist6'))
 
     def write_pose(self, t_ns, pose7, frame_id=POSE_FRAME):
         """Write an end-effector pose (``x y z qx qy qz qw``), logged and stamped at ``t_ns``."""

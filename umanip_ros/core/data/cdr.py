@@ -12,7 +12,10 @@ uint32 length with the closing NUL, then its bytes) and seven float64 (``positio
 the frame and the seven numbers of every pose from the bytes and records the bytes as received.
 """
 
+import math
 import struct
+
+import numpy as np
 
 from umanip_ros.core.errors import DataError
 
@@ -29,6 +32,23 @@ _POSE = {order: (struct.Struct(order + 'I'), struct.Struct(order + '7d')) for or
 _TWIST = {CDR_LE: _LITTLE, CDR2_LE: _LITTLE, CDR_BE: _BIG, CDR2_BE: _BIG}
 #: Bytes of a Twist: the header and the six doubles.
 TWIST_CDR_SIZE = len(CDR_LE) + _TWIST[CDR_LE].size
+
+
+def finite_floats(values, size, what):
+    """``values`` as a list of ``size`` finite floats; raises :class:`DataError` naming ``what``
+    otherwise.  A list or tuple is read without numpy: the relay's path, where building an
+    array costs more than the numbers' own arithmetic."""
+    if isinstance(values, (list, tuple)) and len(values) == size:
+        try:
+            v = [float(x) for x in values]
+        except (TypeError, ValueError):
+            v = None
+        if v is not None and all(map(math.isfinite, v)):
+            return v
+    v = np.asarray(values, dtype=np.float64).reshape(-1)
+    if v.shape != (size,) or not np.isfinite(v).all():
+        raise DataError(f'{what}: expected {size} finite numbers, got {v.tolist()!r}')
+    return v.tolist()
 
 
 def twist_to_cdr(twist6):

@@ -20,6 +20,7 @@ import math
 import numpy as np
 
 from umanip_ros.core import checks
+from umanip_ros.core.data.cdr import finite_floats
 from umanip_ros.core.data.schema import (
     DEFAULT_ACTION, DEFAULT_STATE, field_columns, POSE_FIELDS, POSE_FRAME, TOOL_DOWN_QUAT,
     TWIST_FIELDS)
@@ -27,6 +28,7 @@ from umanip_ros.core.errors import ConfigError, DataError
 from umanip_ros.core.robot import iiwa7
 
 ZERO_TWIST = np.zeros(6)
+ZERO_FLOATS = (0.0,) * 6
 #: Why a sender sends zero, by the status of :meth:`TaskCommand.command` (and of
 #: :meth:`PolicyController.command`): what a node logs.
 ZERO_REASONS = {'no pose': 'no valid pose yet', 'stale': 'the pose is stale',
@@ -98,7 +100,8 @@ def clamp_twist(twist6, max_linear, max_angular):
 
 
 def clamp_floats(x, max_linear, max_angular):
-    """:func:`clamp_twist` of six plain floats (a list), as a new list.
+    """:func:`clamp_twist` of six plain floats (a list): ``x`` itself within the limits, else a
+    new list.
 
     The control loops clamp one twist a cycle (the relay a thousand a second), and numpy's cost
     per call is many times the arithmetic on six numbers.
@@ -221,47 +224,52 @@ class TaskCommand:
         self.target = np.full(3, np.nan)
         if plane_z is not None:
             self.target[2] = checks.number(plane_z, 'plane_z')
-        self._held_linear = np.nonzero(~self._commanded[:3])[0]
-        self._held_angular = np.nonzero(~self._commanded[3:])[0]
+        self._held_linear_list = np.nonzero(~self._commanded[:3])[0].tolist()
+        self._held_angular_list = np.nonzero(~self._commanded[3:])[0].tolist()
         self._commanded_list = self._commanded.tolist()
-        self._position = self._rotation = None
+        self._orientation_rows = self.orientation.tolist()
+        self._target_unset = True           # until a pose gives the axes without a target theirs
+        self._target_list = None
         self._rows = self._hold = None
 
     def pose(self, t_ns, pose7):
         """The measured pose (``x y z qx qy qz qw`` in the base frame) received at ``t_ns``.
 
         The hold's feedback is computed here, once per pose, so that a command (the relay sends
-        one per space-mouse input, up to 1 kHz) only adds and rotates.  Raises
-        :class:`DataError` for values that are not 7 finite numbers, and then forgets the pose
-        before (the next command is zero).
+        one per space-mouse input, up to 1 kHz) only adds and rotates; all on plain floats.
+        Raises :class:`DataError` for values that are not 7 finite numbers of a valid
+        quaternion, and then forgets the pose before (the next command is zero).
         """
         try:
-            position, rotation = check_pose(pose7)
+            p = finite_floats(pose7, 7, 'pose')
+            rows = iiwa7.quaternion_rows(p[3:])
         except DataError:
             self.forget()
             raise
-        unset = np.isnan(self.target)
-        self.target[unset] = position[unset]
-        hold = np.zeros(6)
-        held = self._held_linear
-        hold[held] = self.hold_gain * (self.target[held] - position[held])
-        if len(self._held_angular):
-            error = iiwa7.orientation_error(rotation, self.orientation)
-            hold[3 + self._held_angular] = self.hold_gain * error[self._held_angular]
-        self._position, self._rotation = position, rotation
-        self._rows, self._hold = rotation.tolist(), hold.tolist()
+        if self._target_unset:
+            unset = np.isnan(self.target)
+            self.target[unset] = np.asarray(p[:3])[unset]
+            self._target_list, self._target_unset = self.target.tolist(), False
+        hold = [0.0] * 6
+        gain, target = self.hold_gain, self._target_list
+        for k in self._held_linear_list:
+            hold[k] = gain * (target[k] - p[k])
+        if self._held_angular_list:
+            error = iiwa7.orientation_error_rows(rows, self._orientation_rows)
+            for k in self._held_angular_list:
+                hold[3 + k] = gain * error[k]
+        self._rows, self._hold = rows, hold
         self.watchdog.feed(t_ns)
 
     def forget(self):
         """Drop the pose: zero until the next :meth:`pose`."""
-        self._position = self._rotation = None
         self._rows = self._hold = None
         self.watchdog.reset()
 
     @property
     def rotation(self):
         """The last pose's orientation (3, 3), or None."""
-        return self._rotation
+        return None if self._rows is None else np.array(self._rows)
 
     def command(self, now_ns, task_twist):
         """The twist to send at ``now_ns`` for the base-frame task command ``task_twist`` (6,).
@@ -274,27 +282,30 @@ class TaskCommand:
             ``'ok'``, ``'clamped'``, or with a zero twist ``'no pose'`` (none yet, or the last
             one was refused) and ``'stale'``.
         """
-        if self._rotation is None:
-            return ZERO_TWIST.copy(), 'no pose'
+        twist, status = self.command_floats(now_ns, task_twist)
+        return np.array(twist), status
+
+    def command_floats(self, now_ns, task_twist):
+        """:meth:`command` with the twist as a list of six floats: the relay's path, a command
+        per space-mouse input (up to 1 kHz), where numpy's cost per call would be most of the
+        work.  ``task_twist`` is best a list or tuple of six floats."""
+        if self._rows is None:
+            return list(ZERO_FLOATS), 'no pose'
         if not self.watchdog.fresh(now_ns):
-            return ZERO_TWIST.copy(), 'stale'
-        # Plain floats: six of them, at up to 1 kHz, where numpy's per-call cost would be most
-        # of the work.
+            return list(ZERO_FLOATS), 'stale'
+        if not (isinstance(task_twist, (list, tuple)) and len(task_twist) == 6):
+            task_twist = np.asarray(task_twist, dtype=np.float64).reshape(6).tolist()
         u = [float(t) if c else h
-             for t, c, h in zip(np.asarray(task_twist, dtype=np.float64).reshape(6).tolist(),
-                                self._commanded_list, self._hold)]
-        status = 'ok'
-        for part, limit in ((slice(0, 3), self.max_linear), (slice(3, 6), self.max_angular)):
-            norm = math.sqrt(sum(v * v for v in u[part]))
-            if norm > limit:
-                u[part] = [v * (limit / norm) for v in u[part]]
-                status = 'clamped'
+             for t, c, h in zip(task_twist, self._commanded_list, self._hold)]
+        clamped = clamp_floats(u, self.max_linear, self.max_angular)
+        status = 'ok' if clamped is u else 'clamped'
+        u = clamped
         if self.twist_in_tip_frame:
             (a, b, c), (d, e, f), (g, h, i) = self._rows
             vx, vy, vz, wx, wy, wz = u
             u = [a * vx + b * vy + c * vz, d * vx + e * vy + f * vz, g * vx + h * vy + i * vz,
                  a * wx + b * wy + c * wz, d * wx + e * wy + f * wz, g * wx + h * wy + i * wz]
-        return np.array(u), status
+        return u, status
 
 
 class PolicyController:

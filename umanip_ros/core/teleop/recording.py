@@ -32,7 +32,7 @@ from umanip_ros.core.teleop.spacenav import GESTURE_DISCARD, GESTURE_START, GEST
 
 DEMO_PREFIX = 'demo_'
 #: The writer thread's pause between batches (s): what a stop waits more, at most.
-BATCH_PAUSE_S = 0.01
+BATCH_PAUSE_S = 0.05
 RECORDING_DIR = '.recording'
 _DEMO_NAME = re.compile(r'^demo_(\d+)$')
 _SESSION_NAME = re.compile(r'^[A-Za-z0-9][A-Za-z0-9_.-]*$')

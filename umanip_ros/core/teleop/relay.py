@@ -2,27 +2,26 @@
 
 Every space-mouse input is shaped (:class:`.shaping.CommandShaper`: the teacher's command, in the
 base frame) and sent at once; a tick repeats the latest command for the robot's controller, which
-expects a steady stream, and sends zero once the input is stale (:class:`.shaping.CommandHold`)
-or after an input that is not finite.  What goes to the driver is made by a
-:class:`~umanip_ros.core.robot.control.TaskCommand` from the teacher's command and the latest
-pose: the plane and the tool orientation held, clamped, in the driver's frame; zero without a
-fresh pose.  While a demonstration is recorded (:class:`.recording.RecordingSession`), every
-teacher's command (base frame, whatever frame the driver reads) and every valid pose go into its
-bag, so the data set does not depend on the driver's setting; the space mouse's button gestures
-start, stop and discard demonstrations.  One source drives the arm at a time: while
-:attr:`Relay.owner` names another (the policy node, a replay), the relay sends and records
-nothing (:func:`check_owner`).  A lock keeps the input thread, the poses and the ticks apart, so
-that the commands are sent, stamped and recorded in one order.
+expects a steady stream (unless an input went out since the last tick), and sends zero once the
+input is stale (:class:`.shaping.CommandHold`) or after an input that is not finite.  What goes to
+the driver is made by a :class:`~umanip_ros.core.robot.control.TaskCommand` from the teacher's
+command and the latest pose: the plane and the tool orientation held, clamped, in the driver's
+frame; zero without a fresh pose.  While a demonstration is recorded
+(:class:`.recording.RecordingSession`), every teacher's command (base frame, whatever frame the
+driver reads) and every valid pose go into its bag, so the data set does not depend on the driver's
+setting; the space mouse's button gestures start, stop and discard demonstrations.  One source
+drives the arm at a time: while :attr:`Relay.owner` names another (the policy node, a replay), the
+relay sends and records nothing (:func:`check_owner`).  A lock keeps the input thread, the poses
+and the ticks apart, so that the commands are sent, stamped and recorded in one order.
 """
 
 import threading
 
-import numpy as np
-
 from umanip_ros.core.data.schema import (
     COMMAND_TOPIC, DEFAULT_ACTION, DEFAULT_STORAGE, POSE_FRAME, POSE_TOPIC, SPACENAV_TWIST_TOPIC)
 from umanip_ros.core.errors import ConfigError, DataError
-from umanip_ros.core.robot.control import check_pose, sender_options, TaskCommand, ZERO_TWIST
+from umanip_ros.core.robot.control import (
+    check_pose, sender_options, TaskCommand, ZERO_FLOATS, ZERO_TWIST)
 from umanip_ros.core.teleop.recording import RecordingSession
 from umanip_ros.core.teleop.shaping import CommandHold, CommandShaper
 from umanip_ros.core.teleop.spacenav import ButtonGestures
@@ -94,6 +93,7 @@ class Relay:
         self._gestures = ButtonGestures()
         self._lock = threading.Lock()
         self._was_fresh = False
+        self._input_sent = False    # an input's command went out since the last tick
         self.owner = ''
         self.status = 'no pose'
         self.stats = {'inputs': 0, 'bad_inputs': 0, 'published': 0, 'poses': 0, 'bad_poses': 0}
@@ -104,36 +104,48 @@ class Relay:
             t_ns = self._clock()
             self.stats['inputs'] += 1
             try:
-                command, problem = self.shaper.shape(twist6), None
+                command, problem = self.shaper.shape_floats(twist6), None
             except DataError as err:
                 self.stats['bad_inputs'] += 1
                 self.hold.clear()
-                command = np.zeros(6)
+                command = list(ZERO_FLOATS)
                 problem = f'{err}; sending zero ({self.stats["bad_inputs"]} bad inputs so far)'
             else:
                 self.hold.update(t_ns, command)
                 self._was_fresh = True
-            self._record_and_send(t_ns, command)
+            self._input_sent = self._record_and_send(t_ns, command)
             return problem
 
     def tick(self):
-        """Send the latest command (zero when stale); returns True when it just went stale."""
+        """Send the latest command (zero when stale); returns True when it just went stale.
+
+        The command is recorded at every tick, but sent only when no input was sent since the
+        last tick: inputs at the tick's rate or faster (the space mouse's events, up to 1 kHz)
+        keep the driver's stream steady by themselves, and a repeat between two of them would
+        only double the relay's work.  So the driver gets a command at least every two tick
+        periods, and a stale input's zero at once.
+        """
         with self._lock:
             t_ns = self._clock()
             command, fresh = self.hold.current(t_ns)
             went_stale = self._was_fresh and not fresh
             self._was_fresh = fresh
-            self._record_and_send(t_ns, command)
+            self._record_and_send(t_ns, command, send=not (fresh and self._input_sent))
+            self._input_sent = False
             return went_stale
 
-    def _record_and_send(self, t_ns, command):
+    def _record_and_send(self, t_ns, command, send=True):
+        """Record the teacher's ``command``, and with ``send`` send it; returns whether it was
+        sent."""
         if self.owner:
             self.status = 'silent'
-            return
-        twist, self.status = self.sender.command(t_ns, command)
-        self._send(twist)
-        self.stats['published'] += 1
+            return False
+        if send:
+            twist, self.status = self.sender.command_floats(t_ns, command)
+            self._send(twist)
+            self.stats['published'] += 1
         self.session.record_command(t_ns, command)
+        return send
 
     def hand_over(self, owner):
         """Let ``owner`` drive the arm (``''``: the relay again), see :func:`check_owner`.
@@ -152,9 +164,9 @@ class Relay:
         """A pose (``x y z qx qy qz qw`` in ``frame_id``; ``cdr()`` gives the message's bytes).
 
         With ``feedback`` the sender's feedback takes it; with ``record`` it is recorded while a
-        demonstration is.  The node feeds back the latest pose only and records every pose,
-        through two subscriptions.  Returns why it was refused, or None; a pose refused for the
-        feedback stops it (zero until a good one comes) and is counted.
+        demonstration is (the node does both with every pose).  Returns why it was refused, or
+        None; a pose refused for the feedback stops it (zero until a good one comes) and is
+        counted.
         """
         with self._lock:
             t_ns = self._clock()

@@ -56,14 +56,18 @@ class CommandShaper:
         self._gains = np.where(mask, gain, 0.0).tolist()
 
     def shape(self, twist6):
-        """The command for one input twist ``(vx, vy, vz, wx, wy, wz)``.
+        """The command (6,) ndarray for one input twist ``(vx, vy, vz, wx, wy, wz)``.
 
         Raises
         ------
         DataError
             The input is not six finite numbers.
         """
-        # Plain floats, as in clamp_twist: one input at a time, up to a thousand a second.
+        return np.array(self.shape_floats(twist6))
+
+    def shape_floats(self, twist6):
+        """:meth:`shape` as a list of six floats: the relay's path, up to a thousand inputs a
+        second, where building arrays would cost more than the arithmetic."""
         if isinstance(twist6, (tuple, list)) and len(twist6) == 6:     # the relay's input
             u = [float(x) for x in twist6]
         else:
@@ -71,9 +75,8 @@ class CommandShaper:
         if len(u) != 6 or not all(map(math.isfinite, u)):
             raise DataError(f'twist: expected 6 finite numbers, got {np.asarray(twist6)!r}')
         band = self.dead_band
-        return np.array(clamp_floats([0.0 if abs(x) < band else x * gain
-                                      for x, gain in zip(u, self._gains)],
-                                     self.max_linear, self.max_angular))
+        shaped = [0.0 if abs(x) < band else x * gain for x, gain in zip(u, self._gains)]
+        return clamp_floats(shaped, self.max_linear, self.max_angular)
 
 
 class CommandHold:
