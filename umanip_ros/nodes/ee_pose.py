@@ -28,6 +28,7 @@ from umanip_ros.core.robot import iiwa7
 from umanip_ros.nodes import convert
 from umanip_ros.nodes.input_thread import InputThread
 from umanip_ros.nodes.run import declare_parameters, run_node
+from umanip_ros.nodes.throttle import WarnThrottle
 
 NODE_NAME = 'ee_pose'
 PARAMETERS = {
@@ -56,7 +57,8 @@ class EndEffectorPublisher(Node):
         if offset.shape != (3,) or not np.isfinite(offset).all():
             checks.fail('tool_offset', '3 finite numbers (x, y, z in m)', p['tool_offset'])
         self._tool_offset = offset if offset.any() else None
-        self._throttle_s = checks.positive(p['warn_throttle_s'], 'warn_throttle_s')
+        self._throttled = WarnThrottle(
+            self.get_logger(), checks.positive(p['warn_throttle_s'], 'warn_throttle_s'))
         self._frame, self._topic = names['base_frame'], names['joint_states']
         self.skipped = 0
         self._pub = self.create_publisher(PoseStamped, names['pose'], POSE_QOS)
@@ -73,9 +75,8 @@ class EndEffectorPublisher(Node):
             position, quat = iiwa7.forward_kinematics(q, self._tool_offset)
         except (KeyError, UmanipError) as err:
             self.skipped += 1
-            self.get_logger().warning(
-                f'{self._topic}: skipping a bad joint state ({self.skipped} so far): {err}',
-                throttle_duration_sec=self._throttle_s)
+            self._throttled(
+                f'{self._topic}: skipping a bad joint state ({self.skipped} so far): {err}')
             return
         self._pub.publish(convert.array_to_pose(np.concatenate([position, quat]),
                                                 msg.header.stamp, self._frame))

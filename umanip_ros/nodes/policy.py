@@ -26,6 +26,7 @@ from umanip_ros.core.robot.control import PolicyController, sender_options, ZERO
 from umanip_ros.nodes import convert
 from umanip_ros.nodes.command_owner import CommandClaim
 from umanip_ros.nodes.run import declare_parameters, defaults, run_node, SENDER_PARAMETERS
+from umanip_ros.nodes.throttle import WarnThrottle
 
 NODE_NAME = 'policy'
 WARN_THROTTLE_S = 5.0
@@ -52,6 +53,7 @@ class PolicyRunner(Node):
     def __init__(self, policy=None, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
         p = declare_parameters(self, PARAMETERS)
+        self._throttled = WarnThrottle(self.get_logger(), WARN_THROTTLE_S)
         period = 1.0 / checks.positive(p['rate_hz'], 'rate_hz')
         source = 'the given policy'
         if policy is None:
@@ -88,9 +90,8 @@ class PolicyRunner(Node):
                                         convert.pose_to_array(msg), msg.header.frame_id)
         if problem is not None:
             self.stats['bad_poses'] += 1
-            self.get_logger().warning(f'{POSE_TOPIC}: ignoring a pose: {problem}; sending zero '
-                                      f'({self.stats["bad_poses"]} so far)',
-                                      throttle_duration_sec=WARN_THROTTLE_S)
+            self._throttled(f'{POSE_TOPIC}: ignoring a pose: {problem}; sending zero '
+                            f'({self.stats["bad_poses"]} so far)')
 
     def _on_timer(self):
         if not self._enabled:

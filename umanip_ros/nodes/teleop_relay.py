@@ -26,6 +26,7 @@ from umanip_ros.nodes.executor import until_done
 from umanip_ros.nodes.input_thread import InputThread
 from umanip_ros.nodes.run import (
     clock_ns, core_logger, declare_parameters, refuse_bad_updates, run_node, SENDER_PARAMETERS)
+from umanip_ros.nodes.throttle import WarnThrottle
 
 NODE_NAME = 'teleop_relay'
 WARN_THROTTLE_S = 5.0
@@ -51,6 +52,7 @@ class TeleopRelay(Node):
         p = declare_parameters(self, PARAMETERS, writable=('command_owner',))
         period = 1.0 / checks.positive(p['rate_hz'], 'rate_hz')
         self._log = core_logger(self)
+        self._throttled = WarnThrottle(self.get_logger(), WARN_THROTTLE_S)
         relay_group = MutuallyExclusiveCallbackGroup()
         self._pub = self.create_publisher(Twist, COMMAND_TOPIC, COMMAND_QOS,
                                           callback_group=relay_group)
@@ -88,7 +90,7 @@ class TeleopRelay(Node):
 
     def _warn(self, topic, problem):
         if problem is not None:
-            self.get_logger().warning(f'{topic}: {problem}', throttle_duration_sec=WARN_THROTTLE_S)
+            self._throttled(f'{topic}: {problem}')
 
     def _on_twist(self, data):
         self._warn(SPACENAV_TWIST_TOPIC, self._relay.input(wire.twist_from_bytes(data)))
