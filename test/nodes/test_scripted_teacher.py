@@ -35,6 +35,10 @@ from umanip_ros.nodes.scripted_teacher import ScriptedTeacherNode
 SCENARIO = 'one_obstacle'
 PERIOD = 0.01
 RTF = 5.0
+#: m/s per unit of /spacenav/twist: the relay's default linear_scale, so that the stand-in moves
+#: as the arm does behind the relay (at 1 m/s per unit, ten times that, it ran up to a centimetre
+#: past the goal's 2 cm radius before the teacher's zero reached it).
+LINEAR_SCALE = 0.1
 STALE_S = 0.2
 
 
@@ -77,7 +81,7 @@ class PointMassRobot(Node):
             with self._lock:
                 self.time_ns += int(PERIOD * 1e9)
                 if self.time_ns - self._held_ns <= STALE_S * 1e9:
-                    self.xy = self.xy + self._held * PERIOD
+                    self.xy = self.xy + LINEAR_SCALE * self._held * PERIOD
                 pose = np.concatenate([self.xy, [self.scenario.height], TOOL_DOWN_QUAT])
                 stamp = self.time_ns
             try:
