@@ -64,13 +64,6 @@ def offered_qos(profiles):
                              f'({err!r})') from err
 
 
-def _vector(values, size, what):
-    v = np.asarray(values, dtype=np.float64).reshape(-1)
-    if v.shape != (size,) or not np.all(np.isfinite(v)):
-        raise DataError(f'{what}: expected {size} finite numbers, got {values!r}')
-    return v
-
-
 def _stamp(t_ns):
     try:
         t = int(t_ns)
@@ -98,7 +91,7 @@ def _pose_factory():
 def pose_cdr(t_ns, pose7, frame_id=POSE_FRAME):
     """A pose (``x y z qx qy qz qw``) as the CDR bytes of a PoseStamped stamped ``t_ns``: what a
     subscriber receives, and what :meth:`RecordingSession.record_pose` takes."""
-    msg = _pose_factory()(_stamp(t_ns), _vector(pose7, 7, 'pose7').tolist(), str(frame_id))
+    msg = _pose_factory()(_stamp(t_ns), finite_floats(pose7, 7, 'pose7'), str(frame_id))
     return bytes(typestore().serialize_cdr(msg, POSE_TYPE))
 
 
@@ -217,7 +210,7 @@ class DemoBagWriter:
 
     def write_pose(self, t_ns, pose7, frame_id=POSE_FRAME):
         """Write an end-effector pose (``x y z qx qy qz qw``), logged and stamped at ``t_ns``."""
-        self._pose(_stamp(t_ns), _vector(pose7, 7, 'pose7').tolist(), str(frame_id))
+        self._pose(_stamp(t_ns), finite_floats(pose7, 7, 'pose7'), str(frame_id))
 
     # The checked values go straight to these, so write_demonstration checks whole arrays once.
     def _command(self, t, v):

@@ -155,10 +155,8 @@ class Watchdog:
 def check_pose(pose7):
     """The position (3,) and rotation matrix (3, 3) of a pose ``x y z qx qy qz qw``; raises
     :class:`DataError` for values that are not 7 finite numbers of a valid quaternion."""
-    p = np.asarray(pose7, dtype=np.float64).reshape(-1)
-    if p.shape != (7,) or not np.isfinite(p).all():
-        raise DataError(f'pose: expected 7 finite numbers, got {p.tolist()!r}')
-    return p[:3], iiwa7.quaternion_to_matrix(p[3:])
+    p = finite_floats(pose7, 7, 'pose')
+    return np.array(p[:3]), iiwa7.quaternion_to_matrix(p[3:])
 
 
 def rotate_twist(twist6, rotation):
@@ -228,8 +226,7 @@ class TaskCommand:
         self._held_angular_list = np.nonzero(~self._commanded[3:])[0].tolist()
         self._commanded_list = self._commanded.tolist()
         self._orientation_rows = self.orientation.tolist()
-        self._target_unset = True           # until a pose gives the axes without a target theirs
-        self._target_list = None
+        self._target_list = None    # until a pose gives the axes without a target theirs
         self._rows = self._hold = None
 
     def pose(self, t_ns, pose7):
@@ -246,10 +243,10 @@ class TaskCommand:
         except DataError:
             self.forget()
             raise
-        if self._target_unset:
+        if self._target_list is None:
             unset = np.isnan(self.target)
             self.target[unset] = np.asarray(p[:3])[unset]
-            self._target_list, self._target_unset = self.target.tolist(), False
+            self._target_list = self.target.tolist()
         hold = [0.0] * 6
         gain, target = self.hold_gain, self._target_list
         for k in self._held_linear_list:

@@ -256,11 +256,13 @@ def quaternion_to_matrix(quat):
     if not math.isfinite(norm) or norm < 1e-9:
         raise DataError(f'quaternion: expected 4 finite numbers (x, y, z, w) of non-zero norm, '
                         f'got {np.asarray(quat).tolist()!r}')
-    x, y, z, w = (v / norm).tolist()
-    return np.array([
-        [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - z * w), 2.0 * (x * z + y * w)],
-        [2.0 * (x * y + z * w), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - x * w)],
-        [2.0 * (x * z - y * w), 2.0 * (y * z + x * w), 1.0 - 2.0 * (x * x + y * y)]])
+    return np.array(_unit_quaternion_rows(*(v / norm).tolist()))
+
+
+def _unit_quaternion_rows(x, y, z, w):
+    return [[1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - z * w), 2.0 * (x * z + y * w)],
+            [2.0 * (x * y + z * w), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - x * w)],
+            [2.0 * (x * z - y * w), 2.0 * (y * z + x * w), 1.0 - 2.0 * (x * x + y * y)]]
 
 
 #: Rotations whose angle's cosine is below this (beyond about 177.4 degrees) have their
@@ -282,10 +284,7 @@ def quaternion_rows(quat):
     if not math.isfinite(norm) or norm < 1e-9:
         raise DataError(f'quaternion: expected 4 finite numbers (x, y, z, w) of non-zero norm, '
                         f'got {list(quat)!r}')
-    x, y, z, w = x / norm, y / norm, z / norm, w / norm
-    return [[1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - z * w), 2.0 * (x * z + y * w)],
-            [2.0 * (x * y + z * w), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - x * w)],
-            [2.0 * (x * z - y * w), 2.0 * (y * z + x * w), 1.0 - 2.0 * (x * x + y * y)]]
+    return _unit_quaternion_rows(x / norm, y / norm, z / norm, w / norm)
 
 
 def orientation_error_rows(rotation, target):
@@ -295,17 +294,7 @@ def orientation_error_rows(rotation, target):
     a, b, c = (t0[0] * r[0] + t0[1] * r[1] + t0[2] * r[2] for r in (r0, r1, r2))
     d, e, f = (t1[0] * r[0] + t1[1] * r[1] + t1[2] * r[2] for r in (r0, r1, r2))
     g, h, i = (t2[0] * r[0] + t2[1] * r[1] + t2[2] * r[2] for r in (r0, r1, r2))
-    vee = (0.5 * (h - f), 0.5 * (c - g), 0.5 * (d - b))
-    cos = min(1.0, max(-1.0, (a + e + i - 1.0) / 2.0))
-    if cos < NEAR_PI_COS:
-        relative = np.array([[a, b, c], [d, e, f], [g, h, i]])
-        return tuple(Rotation.from_matrix(relative).as_rotvec().tolist())
-    angle = math.acos(cos)
-    sin = math.sin(angle)
-    if sin < 1e-9:
-        return vee
-    k = angle / sin
-    return (vee[0] * k, vee[1] * k, vee[2] * k)
+    return _log_rows(((a, b, c), (d, e, f), (g, h, i)))
 
 
 def jacobian(q):
@@ -350,16 +339,22 @@ def orientation_error(rotation, target):
 
 
 def _log_one(relative):
-    (a, b, c), (d, e, f), (g, h, i) = relative.tolist()
+    return np.array(_log_rows(relative.tolist()))
+
+
+def _log_rows(relative):
+    """The rotation vector (a tuple) of one rotation matrix given as three rows."""
+    (a, b, c), (d, e, f), (g, h, i) = relative
     vee = (0.5 * (h - f), 0.5 * (c - g), 0.5 * (d - b))
     cos = min(1.0, max(-1.0, (a + e + i - 1.0) / 2.0))
     if cos < NEAR_PI_COS:
-        return Rotation.from_matrix(relative).as_rotvec()
+        return tuple(Rotation.from_matrix(np.array(relative)).as_rotvec().tolist())
     angle = math.acos(cos)
     sin = math.sin(angle)
     if sin < 1e-9:
-        return np.array(vee)
-    return np.array(vee) * (angle / sin)
+        return vee
+    k = angle / sin
+    return (vee[0] * k, vee[1] * k, vee[2] * k)
 
 
 def damped_least_squares(jac, damping, singular_threshold=None):
