@@ -59,3 +59,39 @@ def test_mlp_computes_what_nn_sequential_computes_and_saves_the_same_names():
     assert list(net.state_dict()) == list(plain.state_dict())
     (net(x) ** 2).mean().backward()
     assert all(p.grad is not None for p in net.parameters())
+
+
+def test_after_training_each_parameter_has_its_own_storage_and_no_gradient():
+    # The optimiser keeps the parameters in one flat buffer while it runs; a state dict whose
+    # tensors shared memory would not save (safetensors refuses it).
+    net = nets.mlp(2, 2, (8,))
+    x = torch.randn(64, 2)
+    nets.train(net.parameters(), lambda xb: (net(xb) ** 2).mean(), (x,), steps=3, batch_size=8)
+    params = list(net.parameters())
+    assert len({p.untyped_storage().data_ptr() for p in params}) == len(params)
+    assert all(p.grad is None for p in params)
+
+
+def test_adam_over_one_buffer_takes_the_steps_of_adam_per_parameter():
+    torch.manual_seed(0)
+    flat, plain = nets.mlp(3, 2, (5,)), nets.mlp(3, 2, (5,))
+    plain.load_state_dict(flat.state_dict())
+    opt = nets.Adam(flat.parameters())
+    params = list(plain.parameters())
+    m, v = [torch.zeros_like(p) for p in params], [torch.zeros_like(p) for p in params]
+    x, y = torch.randn(32, 3), torch.randn(32, 2)
+    for t in range(1, 11):
+        opt.zero_grad()
+        ((flat(x) - y) ** 2).mean().backward()
+        opt.step(0.01)
+        for p in params:
+            p.grad = None
+        ((plain(x) - y) ** 2).mean().backward()
+        with torch.no_grad():
+            for p, mi, vi in zip(params, m, v):
+                mi.lerp_(p.grad, 0.1)
+                vi.mul_(0.999).addcmul_(p.grad, p.grad, value=0.001)
+                denom = vi.sqrt() / np.sqrt(1 - 0.999 ** t) + 1e-8
+                p.addcdiv_(mi, denom, value=-0.01 / (1 - 0.9 ** t))
+    for a, b in zip(flat.parameters(), plain.parameters()):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)

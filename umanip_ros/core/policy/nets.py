@@ -4,10 +4,11 @@ Training runs a budget of minibatch steps instead of epochs, so that the cost of
 bounded whatever the number of samples (10 demonstrations or a million samples); a small data
 set gets fewer steps (:func:`step_budget`), since many passes over the same few samples add
 nothing but time.  The optimiser
-is Adam with a cosine learning-rate schedule, written here in a few lines of torch's foreach
-operations rather than taken from ``torch.optim``: the first ``torch.optim`` optimiser a process
+is Adam with a cosine learning-rate schedule, written here in a few lines of torch rather than
+taken from ``torch.optim``: the first ``torch.optim`` optimiser a process
 builds imports ``torch._dynamo``, over a second of start-up that a curation of a few seconds
-cannot afford, and the foreach update is also cheaper per step for these small networks.
+cannot afford, and an update over one flat buffer is also cheaper per step for these small
+networks.
 """
 
 import contextlib
@@ -69,32 +70,50 @@ def seed_everything(random_state):
 
 
 class Adam:
-    """Adam (Kingma and Ba) over a list of parameters, its learning rate given at every step."""
+    """Adam (Kingma and Ba) over a list of parameters, its learning rate given at every step.
+
+    While the optimiser runs, the parameters and their gradients are views into one flat
+    buffer each, so that an update is seven tensor operations whatever the number of layers
+    (torch's foreach operations loop over the tensors on a CPU, one dispatch each).  The
+    arithmetic is the same element by element.  :meth:`release` gives each parameter its own
+    storage again (a saved state dict must not share memory); :func:`train` calls it.
+    """
 
     def __init__(self, params, betas=(0.9, 0.999), eps=1e-8):
         self.params = list(params)
         self.beta1, self.beta2 = betas
         self.eps = eps
-        self.m = [torch.zeros_like(p) for p in self.params]
-        self.v = [torch.zeros_like(p) for p in self.params]
+        total = sum(p.numel() for p in self.params)
+        dtype = self.params[0].dtype if self.params else torch.float32
+        self.flat = torch.empty(total, dtype=dtype)
+        self.grad = torch.zeros(total, dtype=dtype)
+        start = 0
+        for p in self.params:
+            end = start + p.numel()
+            self.flat[start:end] = p.detach().reshape(-1)
+            p.data = self.flat[start:end].view_as(p)
+            p.grad = self.grad[start:end].view_as(p)   # backward adds into it in place
+            start = end
+        self.m = torch.zeros(total, dtype=dtype)
+        self.v = torch.zeros(total, dtype=dtype)
         self.t = 0
 
     def zero_grad(self):
-        for p in self.params:
-            p.grad = None
+        self.grad.zero_()
 
     @torch.no_grad()
     def step(self, lr):
         self.t += 1
-        grads = [p.grad for p in self.params]
-        torch._foreach_lerp_(self.m, grads, 1.0 - self.beta1)
-        torch._foreach_mul_(self.v, self.beta2)
-        torch._foreach_addcmul_(self.v, grads, grads, value=1.0 - self.beta2)
-        denom = torch._foreach_sqrt(self.v)
-        torch._foreach_div_(denom, math.sqrt(1.0 - self.beta2 ** self.t))
-        torch._foreach_add_(denom, self.eps)
-        torch._foreach_addcdiv_(self.params, self.m, denom,
-                                value=-lr / (1.0 - self.beta1 ** self.t))
+        self.m.lerp_(self.grad, 1.0 - self.beta1)
+        self.v.mul_(self.beta2).addcmul_(self.grad, self.grad, value=1.0 - self.beta2)
+        denom = self.v.sqrt().div_(math.sqrt(1.0 - self.beta2 ** self.t)).add_(self.eps)
+        self.flat.addcdiv_(self.m, denom, value=-lr / (1.0 - self.beta1 ** self.t))
+
+    def release(self):
+        """Give every parameter its own storage and no gradient; the optimiser is done."""
+        for p in self.params:
+            p.data = p.data.clone()
+            p.grad = None
 
 
 #: A fit sees its data at most this many times, and takes at least ``MIN_STEPS`` steps.
@@ -142,19 +161,23 @@ def train(params, loss_fn, tensors, steps, batch_size=512, lr=3e-3, generator=No
     tail_from = steps - max(steps // 10, 1)
     tail = []
     t0 = time.monotonic()
-    with torch_threads(1):
-        for step in range(steps):
-            idx = torch.randint(0, n, (batch_size,), generator=generator)
-            loss = loss_fn(*(t[idx] for t in tensors))
-            opt.zero_grad()
-            loss.backward()
-            opt.step(cosine_lr(lr, step, steps))
-            if step >= tail_from:
-                tail.append(loss.item())
-            if progress is not None and ((step + 1) % report_every == 0 or step + 1 == steps):
-                elapsed = time.monotonic() - t0
-                eta = elapsed / (step + 1) * (steps - step - 1)
-                progress(label, step + 1, steps, float(loss.item()), eta)
+    try:
+        with torch_threads(1):
+            for step in range(steps):
+                idx = torch.randint(0, n, (batch_size,), generator=generator)
+                loss = loss_fn(*(t.index_select(0, idx) for t in tensors))
+                opt.zero_grad()
+                loss.backward()
+                opt.step(cosine_lr(lr, step, steps))
+                if step >= tail_from:
+                    tail.append(loss.item())
+                if progress is not None and ((step + 1) % report_every == 0
+                                             or step + 1 == steps):
+                    elapsed = time.monotonic() - t0
+                    eta = elapsed / (step + 1) * (steps - step - 1)
+                    progress(label, step + 1, steps, float(loss.item()), eta)
+    finally:
+        opt.release()
     return float(np.mean(tail)) if tail else float('nan')
 
 
