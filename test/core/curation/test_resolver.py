@@ -5,7 +5,7 @@ import pytest
 from scipy.spatial import cKDTree
 
 from umanip_ros.core.curation.resolver import (
-    NO_CHOICE, RESOLVED, ConflictResolver, cluster_uncertain, find_action_choices,
+    NO_CHOICE, RESOLVED, ConflictResolver, _mean_shift, cluster_uncertain, find_action_choices,
     mean_nn_distance, outside_choice, select_uncertain,
 )
 from umanip_ros.core.errors import ConfigError, DataError
@@ -73,6 +73,24 @@ def test_unimodal_cluster_has_one_choice():
     rng = np.random.default_rng(2)
     choices = find_action_choices(rng.normal([0.3, 0.1], 0.05, (100, 2)), bandwidth=0.15)
     assert choices.n_choices == 1
+
+
+@pytest.mark.parametrize('dims', [2, 3, 6])
+def test_mean_shift_is_the_fixed_point_iteration_of_the_gaussian_kernel(dims):
+    """Bit for bit what the iteration written with broadcasting gives (``_mean_shift`` sums
+    the squared distances one axis at a time to spare the 3-D temporaries)."""
+    rng = np.random.default_rng(dims)
+    support = np.concatenate([rng.normal(0.5, 0.1, (150, dims)),
+                              rng.normal(-0.5, 0.1, (90, dims))])
+    x, inv = support[::3].copy(), 1.0 / (2.0 * 0.15 ** 2)
+    for _ in range(200):
+        w = np.exp(-((x[:, None, :] - support[None]) ** 2).sum(-1) * inv)
+        new = (w @ support) / np.maximum(w.sum(axis=1, keepdims=True), 1e-300)
+        done = np.max(np.abs(new - x)) < 1e-7
+        x = new
+        if done:
+            break
+    np.testing.assert_array_equal(_mean_shift(support[::3], support, 0.15), x)
 
 
 def test_removal_takes_actions_farther_than_r_from_the_choice():

@@ -241,8 +241,19 @@ def find_action_choices(actions, bandwidth, min_samples=3, max_seeds=400, max_su
 def _mean_shift(seeds, support, bandwidth, iterations=200, tol=1e-7):
     x = seeds.copy()
     inv = 1.0 / (2.0 * bandwidth ** 2)
+    columns = [support[:, k] for k in range(support.shape[1])]
     for _ in range(iterations):
-        w = np.exp(-((x[:, None, :] - support[None]) ** 2).sum(-1) * inv)
+        # The squared distances of every seed to every support point, one axis at a time:
+        # the sum of ((x - support) ** 2) over the last axis, without its 3-D temporaries.
+        d = np.subtract.outer(x[:, 0], columns[0])
+        d *= d
+        for k in range(1, len(columns)):
+            e = np.subtract.outer(x[:, k], columns[k])
+            e *= e
+            d += e
+        np.negative(d, out=d)
+        d *= inv
+        w = np.exp(d, out=d)
         new = (w @ support) / np.maximum(w.sum(axis=1, keepdims=True), 1e-300)
         done = np.max(np.abs(new - x)) < tol
         x = new
