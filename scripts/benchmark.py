@@ -13,7 +13,9 @@ one that reads the bags during the imports, the one beside the curation), the me
 runs; the same with ``--jobs 1`` (everything in one process) and
 with ``--no-plots --no-raw-policy``; one more demonstration added to a curated session
 with ``warm_start`` (what the live feedback of the coach pays per demonstration); and the
-inference time of one policy step.
+inference time of one policy step.  Last, how fast the machine was (``scripts/machine.py``: a
+fixed workload timed at the start and at the end, and the hypervisor's share of the CPU time in
+between).
 
 Usage: ``python scripts/benchmark.py [--sizes 1000 10000 100000 1000000] [--json FILE]``
 """
@@ -27,6 +29,8 @@ import sys
 import tempfile
 import time
 import timeit
+
+from machine import Machine
 
 
 def synthetic(n, seed=0):
@@ -152,6 +156,7 @@ def main():
         return child(*args.child)
 
     results = {'sizes': []}
+    machine = Machine()
     print(f'load average at the start: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores '
           '(CPU seconds are what a wall clock gives on an idle machine: single-threaded work)')
     print(f'{"samples":>9s} {"demos":>6s} {"resolve s":>10s} {"retrain s":>10s} '
@@ -182,6 +187,8 @@ def main():
     results['inference'] = r
     print(f'policy inference, one state (numpy): BC {r["bc_us"]:.1f} us, '
           f'MDN {r["mdn_us"]:.1f} us per step', flush=True)
+    results['machine'], line = machine.report()
+    print(line)
     if args.json:
         with open(args.json, 'w') as f:
             json.dump(results, f, indent=2)

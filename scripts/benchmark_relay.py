@@ -19,6 +19,8 @@ length, so that a cost that grows over a recording shows).
 
 First, for ``MACHINE_CHECK_S`` (5 s), a loop that only sleeps 1 ms counts how often and how
 long the machine holds it up by more than 5 ms: the floor under any latency measured after.
+At the end it prints how fast the machine was (``scripts/machine.py``: a fixed workload timed at
+the start and at the end, and the hypervisor's share of the CPU time in between).
 
 What is measured.  This process subscribes to both ``/spacenav/twist`` and
 ``/lbr/command/twist``.  For input ``i``, ``t_direct(i)`` is when the DDS layer of this process
@@ -56,6 +58,8 @@ import threading
 import time
 
 import numpy as np
+
+from machine import Machine
 
 SESSION = 'bench'
 PROCESS_TIMEOUT_S = 30.0
@@ -379,7 +383,7 @@ def _ms(values_us, q):
     return np.percentile(values_us, q) / 1e3 if len(values_us) else float('nan')
 
 
-def report(args, domain, stalls, results, bags):
+def report(args, domain, stalls, results, bags, machine):
     """Print the comparison; returns whether every target is met."""
     echo, relay = pooled(results['echo']), pooled(results['relay'])
     n = relay['n']
@@ -422,6 +426,7 @@ def report(args, domain, stalls, results, bags):
     for what, ok in verdicts:
         print(f'target {what}: ' + ('met' if ok else 'NOT met'))
     print(f'({os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the end)')
+    print(machine.report()[1])
     return all(ok for _, ok in verdicts)
 
 
@@ -435,6 +440,7 @@ def main(argv=None):
         return _sender_main(args)
     if args.role == 'echo':
         return _echo_main()
+    machine = Machine()
     stalls = machine_stalls()
 
     import rclpy
@@ -457,7 +463,7 @@ def main(argv=None):
             for target in TARGETS:
                 results[target].append(measure(target, per_round, argv, node, receiver, out))
         bags = bag_reader.find_bags(out / SESSION)
-        return 0 if report(args, domain, stalls, results, bags) else 1
+        return 0 if report(args, domain, stalls, results, bags, machine) else 1
     finally:
         executor.shutdown()
         node.destroy_node()
