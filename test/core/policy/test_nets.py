@@ -95,3 +95,13 @@ def test_adam_over_one_buffer_takes_the_steps_of_adam_per_parameter():
                 p.addcdiv_(mi, denom, value=-0.01 / (1 - 0.9 ** t))
     for a, b in zip(flat.parameters(), plain.parameters()):
         torch.testing.assert_close(a, b, rtol=0, atol=0)
+
+
+@pytest.mark.filterwarnings('ignore:Using backward\\(\\) with create_graph=True')
+def test_adam_refuses_gradients_that_backward_replaced_instead_of_adding_into():
+    net = nets.mlp(2, 1, (4,))
+    opt = nets.Adam(net.parameters())
+    opt.zero_grad()
+    (net(torch.randn(8, 2)) ** 2).mean().backward(create_graph=True)   # replaces the grads
+    with pytest.raises(RuntimeError, match='no longer views of its buffer'):
+        opt.step(0.01)

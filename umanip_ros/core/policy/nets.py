@@ -94,6 +94,7 @@ class Adam:
             p.data = self.flat[start:end].view_as(p)
             p.grad = self.grad[start:end].view_as(p)   # backward adds into it in place
             start = end
+        self._grad_ptrs = [p.grad.data_ptr() for p in self.params]
         self.m = torch.zeros(total, dtype=dtype)
         self.v = torch.zeros(total, dtype=dtype)
         self.t = 0
@@ -104,6 +105,12 @@ class Adam:
     @torch.no_grad()
     def step(self, lr):
         self.t += 1
+        if self.t == 1 and any(p.grad is None or p.grad.data_ptr() != self._grad_ptrs[i]
+                               for i, p in enumerate(self.params)):
+            # A backward that replaced the gradients (create_graph, a hook) instead of adding
+            # into them: the flat buffer would hold zeros and nothing would be learnt.
+            raise RuntimeError('Adam: the gradients are no longer views of its buffer; '
+                               'call backward without create_graph')
         self.m.lerp_(self.grad, 1.0 - self.beta1)
         self.v.mul_(self.beta2).addcmul_(self.grad, self.grad, value=1.0 - self.beta2)
         denom = self.v.sqrt().div_(math.sqrt(1.0 - self.beta2 ** self.t)).add_(self.eps)
