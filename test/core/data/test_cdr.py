@@ -3,6 +3,7 @@
 import math
 import struct
 
+import numpy as np
 import pytest
 
 from umanip_ros.core.data import cdr
@@ -85,3 +86,16 @@ def test_a_pose_in_plain_xcdr2_is_read_with_its_4_byte_alignment():
 def test_anything_but_a_plain_pose_is_refused_for_the_general_deserializer(data):
     with pytest.raises(DataError, match='not a plain CDR PoseStamped'):
         cdr.pose_stamped_from_cdr(data)
+
+
+@pytest.mark.parametrize('values', [[1.0, 2.0, 3.0], (1, 2, 3), np.array([1.0, 2.0, 3.0])])
+def test_finite_floats_gives_a_list_of_floats(values):
+    assert cdr.finite_floats(values, 3, 'v') == [1.0, 2.0, 3.0]
+
+
+@pytest.mark.parametrize('values', [[1.0, 2.0], [1.0, float('nan'), 3.0], ['a', 'b', 'c'],
+                                    [1.0, None, 3.0], [[1.0], [2.0, 3.0]], None,
+                                    (1.0, float('inf'), 3.0)])
+def test_finite_floats_refuses_anything_but_finite_numbers_with_a_data_error(values):
+    with pytest.raises(DataError, match='v: expected 3 finite numbers'):
+        cdr.finite_floats(values, 3, 'v')

@@ -45,9 +45,13 @@ def finite_floats(values, size, what):
             v = None
         if v is not None and all(map(math.isfinite, v)):
             return v
-    v = np.asarray(values, dtype=np.float64).reshape(-1)
-    if v.shape != (size,) or not np.isfinite(v).all():
-        raise DataError(f'{what}: expected {size} finite numbers, got {v.tolist()!r}')
+    try:
+        v = np.asarray(values, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):     # not numbers at all, or ragged
+        v = None
+    if v is None or v.shape != (size,) or not np.isfinite(v).all():
+        got = values if v is None else v.tolist()
+        raise DataError(f'{what}: expected {size} finite numbers, got {got!r}')
     return v.tolist()
 
 

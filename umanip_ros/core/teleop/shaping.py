@@ -12,13 +12,11 @@ vy), multiplies the linear part by its ``linear_scale`` and the angular part by 
 than ``input_timeout``.
 """
 
-import math
-
 import numpy as np
 
 from umanip_ros.core import checks
+from umanip_ros.core.data.cdr import finite_floats
 from umanip_ros.core.data.schema import DEFAULT_ACTION, field_columns, TWIST_FIELDS
-from umanip_ros.core.errors import DataError
 from umanip_ros.core.robot.control import clamp_floats, Watchdog, ZERO_TWIST
 
 
@@ -68,12 +66,7 @@ class CommandShaper:
     def shape_floats(self, twist6):
         """:meth:`shape` as a list of six floats: the relay's path, up to a thousand inputs a
         second, where building arrays would cost more than the arithmetic."""
-        if isinstance(twist6, (tuple, list)) and len(twist6) == 6:     # the relay's input
-            u = [float(x) for x in twist6]
-        else:
-            u = np.asarray(twist6, dtype=np.float64).reshape(-1).tolist()
-        if len(u) != 6 or not all(map(math.isfinite, u)):
-            raise DataError(f'twist: expected 6 finite numbers, got {np.asarray(twist6)!r}')
+        u = finite_floats(twist6, 6, 'twist')
         band = self.dead_band
         shaped = [0.0 if abs(x) < band else x * gain for x, gain in zip(u, self._gains)]
         return clamp_floats(shaped, self.max_linear, self.max_angular)
