@@ -105,8 +105,8 @@ def test_commands_and_poses_are_recorded_only_during_a_demonstration(tmp_path):
 
 
 def test_the_hold_and_the_bag_can_take_a_pose_each_on_its_own(tmp_path):
-    # The node takes the hold's poses (the latest only) and the bag's (every one) through two
-    # subscriptions: a pose for the bag must not move the hold, one for the hold is not recorded.
+    # The node gives every pose to both; a caller that takes them apart gets a pose for the bag
+    # that does not move the hold, and one for the hold that is not recorded.
     relay, clock, sent, session = make_relay(tmp_path)
     cdr = []
     low = [0.5, 0.0, 0.29, 0.0, 1.0, 0.0, 0.0]         # 1 cm below the plane
