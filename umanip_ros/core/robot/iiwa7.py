@@ -251,18 +251,7 @@ def quaternion_to_matrix(quat):
     DataError
         The quaternion is not 4 finite numbers of non-zero norm.
     """
-    v = np.asarray(quat, dtype=np.float64).reshape(-1)
-    norm = math.sqrt(float(np.dot(v, v))) if v.shape == (4,) else 0.0
-    if not math.isfinite(norm) or norm < 1e-9:
-        raise DataError(f'quaternion: expected 4 finite numbers (x, y, z, w) of non-zero norm, '
-                        f'got {np.asarray(quat).tolist()!r}')
-    return np.array(_unit_quaternion_rows(*(v / norm).tolist()))
-
-
-def _unit_quaternion_rows(x, y, z, w):
-    return [[1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - z * w), 2.0 * (x * z + y * w)],
-            [2.0 * (x * y + z * w), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - x * w)],
-            [2.0 * (x * z - y * w), 2.0 * (y * z + x * w), 1.0 - 2.0 * (x * x + y * y)]]
+    return np.array(quaternion_rows(np.asarray(quat, dtype=np.float64).reshape(-1).tolist()))
 
 
 #: Rotations whose angle's cosine is below this (beyond about 177.4 degrees) have their
@@ -279,12 +268,15 @@ def quaternion_rows(quat):
     DataError
         The quaternion is not 4 finite numbers of non-zero norm.
     """
-    x, y, z, w = quat
+    x, y, z, w = quat if len(quat) == 4 else (math.nan,) * 4
     norm = math.sqrt(x * x + y * y + z * z + w * w)
     if not math.isfinite(norm) or norm < 1e-9:
         raise DataError(f'quaternion: expected 4 finite numbers (x, y, z, w) of non-zero norm, '
                         f'got {list(quat)!r}')
-    return _unit_quaternion_rows(x / norm, y / norm, z / norm, w / norm)
+    x, y, z, w = x / norm, y / norm, z / norm, w / norm
+    return [[1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - z * w), 2.0 * (x * z + y * w)],
+            [2.0 * (x * y + z * w), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - x * w)],
+            [2.0 * (x * z - y * w), 2.0 * (y * z + x * w), 1.0 - 2.0 * (x * x + y * y)]]
 
 
 def orientation_error_rows(rotation, target):
