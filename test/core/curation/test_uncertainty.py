@@ -54,3 +54,19 @@ def test_the_written_out_nll_is_torchs_gaussian_nll():
     variance = torch.rand(100, 2, generator=g) + MIN_VARIANCE
     expected = torch.nn.GaussianNLLLoss(eps=MIN_VARIANCE)(mean, target, variance)
     torch.testing.assert_close(gaussian_nll(mean, target, variance), expected)
+
+
+def test_the_nlls_gradient_by_hand_is_the_bits_autograd_gives():
+    import torch
+    from umanip_ros.core.curation.uncertainty import VarianceNLL, gaussian_nll, variance_of
+    g = torch.Generator().manual_seed(0)
+    for shape in ((256, 2), (77, 3)):
+        # Raw outputs from deep in softplus' linear part to past its threshold (20).
+        out = (torch.randn(shape, generator=g) * 8).requires_grad_()
+        mean, target = torch.randn(shape, generator=g), torch.randn(shape, generator=g)
+        loss = gaussian_nll(mean, target, variance_of(out))
+        loss.backward()
+        with torch.no_grad():
+            torch.testing.assert_close(VarianceNLL.grad(out, mean, target), out.grad,
+                                       rtol=0, atol=0)
+            assert VarianceNLL.value(out, mean, target) == loss

@@ -1,4 +1,5 @@
-"""The training building blocks: the step budget, Adam and its schedule."""
+"""The training building blocks: the step budget, Adam and its schedule, the hand-written
+backward pass."""
 
 import numpy as np
 import pytest
@@ -45,8 +46,7 @@ def test_training_never_builds_a_torch_optimiser(monkeypatch):
     monkeypatch.setattr(torch.optim, 'Adam', refuse)
     net = nets.mlp(2, 2, (8,))
     x = torch.randn(32, 2)
-    loss = nets.train(net.parameters(), lambda xb: (net(xb) ** 2).mean(), (x,), steps=5,
-                      batch_size=8)
+    loss = nets.train(net, lambda out: (out ** 2).mean(), (x,), steps=5, batch_size=8)
     assert np.isfinite(loss)
 
 
@@ -66,7 +66,7 @@ def test_after_training_each_parameter_has_its_own_storage_and_no_gradient():
     # tensors shared memory would not save (safetensors refuses it).
     net = nets.mlp(2, 2, (8,))
     x = torch.randn(64, 2)
-    nets.train(net.parameters(), lambda xb: (net(xb) ** 2).mean(), (x,), steps=3, batch_size=8)
+    nets.train(net, lambda out: (out ** 2).mean(), (x,), steps=3, batch_size=8)
     params = list(net.parameters())
     assert len({p.untyped_storage().data_ptr() for p in params}) == len(params)
     assert all(p.grad is None for p in params)
@@ -105,3 +105,60 @@ def test_adam_refuses_gradients_that_backward_replaced_instead_of_adding_into():
     (net(torch.randn(8, 2)) ** 2).mean().backward(create_graph=True)   # replaces the grads
     with pytest.raises(RuntimeError, match='no longer views of its buffer'):
         opt.step(0.01)
+
+
+def _autograd_grads(net, loss):
+    for p in net.parameters():
+        p.grad = None
+    loss.backward()
+    return [p.grad.clone() for p in net.parameters()]
+
+
+def _hand_grads(net, loss, x, *rest):
+    for p in net.parameters():
+        p.grad = torch.full_like(p, np.nan)       # every gradient must be written
+    backprop = nets.Backprop(net, len(x))
+    with torch.no_grad():
+        backprop.backward(loss.grad(backprop.forward(x), *rest))
+    return [p.grad.clone() for p in net.parameters()]
+
+
+@pytest.mark.parametrize('n_in, n_out, hidden, batch', [
+    (2, 2, (64, 64), 512), (3, 3, (64, 64), 256), (6, 2, (16, 8, 4), 77), (1, 1, (5,), 3)])
+def test_backprop_by_hand_gives_the_bits_autograd_gives(n_in, n_out, hidden, batch):
+    # Not close: equal.  The hand-written step must train exactly as autograd did, so that the
+    # curation's decisions do not depend on which one ran.
+    torch.manual_seed(0)
+    net = nets.mlp(n_in, n_out, hidden)
+    x, y = torch.randn(batch, n_in), torch.randn(batch, n_out)
+    with torch.no_grad():
+        torch.testing.assert_close(nets.Backprop(net, batch).forward(x), net(x), rtol=0, atol=0)
+    for autograd_loss in (((net(x) - y) ** 2).mean(), torch.nn.functional.mse_loss(net(x), y)):
+        expected = _autograd_grads(net, autograd_loss)
+        for a, b in zip(_hand_grads(net, nets.MSE(), x, y), expected):
+            torch.testing.assert_close(a, b, rtol=0, atol=0)
+    with torch.no_grad():
+        assert nets.MSE.value(net(x), y) == torch.nn.functional.mse_loss(net(x), y)
+
+
+def test_training_by_hand_takes_the_steps_autograd_takes():
+    torch.manual_seed(0)
+    hand, auto = nets.mlp(3, 2, (16, 16)), nets.mlp(3, 2, (16, 16))
+    auto.load_state_dict(hand.state_dict())
+    x, y = torch.randn(300, 3), torch.randn(300, 2)
+    results = []
+    for net, loss in ((hand, nets.MSE()), (auto, lambda out, yb: ((out - yb) ** 2).mean())):
+        gen = torch.Generator().manual_seed(1)
+        noise = lambda xb, yb: (xb + 0.1 * torch.randn(xb.shape, generator=gen), yb)  # noqa: E731
+        results.append(nets.train(net, loss, (x, y), steps=40, batch_size=64, generator=gen,
+                                  augment=noise))
+    assert results[0] == results[1]
+    for a, b in zip(hand.parameters(), auto.parameters()):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+
+
+def test_backprop_refuses_a_network_it_cannot_run_back():
+    with pytest.raises(TypeError, match='linear layers with tanh'):
+        nets.Backprop(nets.mlp(2, 2, (8,), activation=torch.nn.ReLU), 4)
+    with pytest.raises(TypeError, match='linear layers with tanh'):
+        nets.Backprop(torch.nn.Sequential(torch.nn.Linear(2, 2), torch.nn.Linear(2, 2)), 4)

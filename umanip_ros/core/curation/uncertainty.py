@@ -33,6 +33,33 @@ def gaussian_nll(mean, target, variance):
     return 0.5 * (torch.log(variance) + (mean - target) ** 2 / variance).mean()
 
 
+def variance_of(out):
+    """The variance branch's head: softplus of its raw output, plus ``MIN_VARIANCE``."""
+    return nn.functional.softplus(out) + MIN_VARIANCE
+
+
+_softplus_backward = torch.ops.aten.softplus_backward
+
+
+class VarianceNLL:
+    """:func:`gaussian_nll` of the variance branch's raw output around the frozen mean, with its
+    gradient written out for ``nets.train``: the operations autograd runs back through
+    :func:`variance_of` and :func:`gaussian_nll`, in its order, so the same bits."""
+
+    @staticmethod
+    def value(out, mean, target):
+        return gaussian_nll(mean, target, variance_of(out))
+
+    @staticmethod
+    def grad(out, mean, target):
+        variance = variance_of(out)
+        # autograd: 0.5 * x.mean() sends 0.5 / numel to each term of x
+        scale = torch.full_like(variance, 0.5).div_(variance.numel())
+        d_log = scale / variance                                  # log(v)
+        d_ratio = ((mean - target) ** 2 / variance).div_(variance).mul_(scale).neg_()   # c / v
+        return _softplus_backward(d_log.add_(d_ratio), out, 1.0, 20.0)
+
+
 class SplitNetwork(nn.Module):
     """Mean branch and softplus variance branch over one set of inputs."""
 
@@ -42,7 +69,7 @@ class SplitNetwork(nn.Module):
         self.variance_branch = nets.mlp(n_in, n_out, hidden)
 
     def variance(self, x):
-        return nn.functional.softplus(self.variance_branch(x)) + MIN_VARIANCE
+        return variance_of(self.variance_branch(x))
 
     def forward(self, x):
         return self.mean(x), self.variance(x)
@@ -104,24 +131,20 @@ class AleatoricUncertainty:
             net.load_state_dict(init.state_dict())
         x, y = nets.to_tensor(states), nets.to_tensor(actions)
 
-        mse = nn.functional.mse_loss
         noise = float(self.smoothing)
 
-        def mean_loss(xb, yb):
-            if noise > 0:
-                xb = xb + noise * torch.randn(xb.shape, generator=gen)
-            return mse(net.mean(xb), yb)
-        self.mse_ = nets.train(net.mean.parameters(), mean_loss, (x, y),
+        def jitter(xb, yb):
+            return xb + noise * torch.randn(xb.shape, generator=gen), yb
+        self.mse_ = nets.train(net.mean, nets.MSE(), (x, y),
                                nets.step_budget(len(x), self.batch_size, self.mean_steps),
                                self.batch_size, self.lr, gen, self.progress,
-                               'uncertainty: mean head (MSE)')
+                               'uncertainty: mean head (MSE)',
+                               augment=jitter if noise > 0 else None)
         for p in net.mean.parameters():
             p.requires_grad_(False)
         with torch.no_grad():
             mu = net.mean(x)
-        self.nll_ = nets.train(net.variance_branch.parameters(),
-                               lambda xb, mb, yb: gaussian_nll(mb, yb, net.variance(xb)),
-                               (x, mu, y),
+        self.nll_ = nets.train(net.variance_branch, VarianceNLL(), (x, mu, y),
                                nets.step_budget(len(x), self.batch_size, self.variance_steps),
                                self.batch_size, self.lr, gen,
                                self.progress, 'uncertainty: variance head (NLL)')

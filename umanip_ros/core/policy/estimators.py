@@ -63,7 +63,8 @@ class _Policy:
     def _n_outputs(self, n_actions):
         raise NotImplementedError
 
-    def _loss_fn(self, model):
+    def _loss(self):
+        """The training loss of the network's output, for ``nets.train``."""
         raise NotImplementedError
 
     def _build_head(self, w_out, b_out):
@@ -110,32 +111,40 @@ class _Policy:
                          hidden=tuple(int(h) for h in self.hidden))
         tensors = (nets.to_tensor(self.state_normalizer_.transform(states)),
                    nets.to_tensor(self.action_normalizer_.transform(actions)))
-        loss_fn = self._loss_fn(model)
-        if self.state_noise > 0:
-            # Noise on the input states: the policy also sees states a little off the
-            # demonstrated paths and learns to act there like the teacher nearby.  With
-            # ``correction`` it also learns to come back: a state moved by d (a position) gets
-            # the teacher's action minus correction * d on that position's velocity, so a
-            # rollout that drifted sideways is pulled back onto the demonstrated path instead
-            # of carrying its offset into the next turn.  A velocity policy without it has
-            # nothing that corrects a drift.
-            clean_loss, noise = loss_fn, float(self.state_noise)
-            pull = nets.to_tensor(self._pull_matrix())
-
-            def loss_fn(s, a):
-                d = noise * torch.randn(s.shape, generator=generator)
-                return clean_loss(s + d, a - d @ pull)
         steps = nets.step_budget(len(states), int(self.batch_size), int(self.steps))
-        self.train_loss_ = nets.train(model.parameters(), loss_fn, tensors, steps,
+        self.train_loss_ = nets.train(model, self._loss(), tensors, steps,
                                       batch_size=int(self.batch_size), lr=float(self.lr),
                                       generator=generator, progress=self.progress,
-                                      label=self._label)
+                                      label=self._label, augment=self._noise(generator))
         model.eval()
         self.model_ = model
         with torch.no_grad():
             weights = {k: v.detach().cpu().numpy().copy() for k, v in model.state_dict().items()}
         self._set_weights(weights)
         return self
+
+    def _noise(self, generator):
+        """What ``nets.train`` does to each minibatch, or None: noise on the input states.
+
+        The policy also sees states a little off the demonstrated paths and learns to act there
+        like the teacher nearby.  With ``correction`` it also learns to come back: a state moved
+        by d (a position) gets the teacher's action minus correction * d on that position's
+        velocity, so a rollout that drifted sideways is pulled back onto the demonstrated path
+        instead of carrying its offset into the next turn.  A velocity policy without it has
+        nothing that corrects a drift.
+        """
+        if not self.state_noise > 0:
+            return None
+        import torch
+
+        from umanip_ros.core.policy import nets
+        noise = float(self.state_noise)
+        pull = nets.to_tensor(self._pull_matrix())
+
+        def augment(s, a):
+            d = noise * torch.randn(s.shape, generator=generator)
+            return s + d, a - d @ pull
+        return augment
 
     def _pull_matrix(self):
         """(ds, da), normalised units: the correction of each action for a unit state offset.
@@ -283,10 +292,9 @@ class BCPolicy(_Policy):
     def _n_outputs(self, n_actions):
         return n_actions
 
-    def _loss_fn(self, model):
-        def loss(s, a):
-            return ((model(s) - a) ** 2).mean()
-        return loss
+    def _loss(self):
+        from umanip_ros.core.policy import nets
+        return nets.MSE()
 
     def _build_head(self, w_out, b_out):
         # a = k z + c with z = W h + b: fold the action scale into the output layer.
@@ -351,15 +359,14 @@ class MDNPolicy(_Policy):
         # Logits, then the component means, then the raw scales, component-major.
         return int(self.n_components) * (1 + 2 * n_actions)
 
-    def _loss_fn(self, model):
+    def _loss(self):
         import torch
         from torch.nn import functional
 
         n_k, min_scale = int(self.n_components), float(self.min_scale)
         log_2pi = math.log(2.0 * math.pi)
 
-        def loss(s, a):
-            out = model(s)
+        def loss(out, a):
             d = a.shape[1]
             logits, mu, raw = torch.split(out, [n_k, n_k * d, n_k * d], dim=1)
             mu = mu.reshape(-1, n_k, d)

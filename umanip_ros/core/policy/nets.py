@@ -8,7 +8,8 @@ is Adam with a cosine learning-rate schedule, written here in a few lines of tor
 taken from ``torch.optim``: the first ``torch.optim`` optimiser a process
 builds imports ``torch._dynamo``, over a second of start-up that a curation of a few seconds
 cannot afford, and an update over one flat buffer is also cheaper per step for these small
-networks.
+networks.  For the same reason a loss that knows its gradient (:class:`MSE`) is trained
+without autograd: :class:`Backprop` runs the network forward and back by hand.
 """
 
 import contextlib
@@ -141,18 +142,88 @@ def cosine_lr(lr, step, steps, floor=0.05):
     return low + 0.5 * (lr - low) * (1.0 + math.cos(math.pi * step / max(steps, 1)))
 
 
-def train(params, loss_fn, tensors, steps, batch_size=512, lr=3e-3, generator=None,
-          progress=None, label='training'):
-    """Minimise ``loss_fn(*batch)`` over minibatches drawn from ``tensors`` for ``steps`` steps.
+class Backprop:
+    """The forward and backward passes of an :class:`MLP` (linear layers with tanh between
+    them) written out, into buffers allocated once for one batch size.
+
+    autograd records a graph at every minibatch and walks it back node by node; for these
+    small networks that bookkeeping costs a third of a training step.  Here the same ATen
+    kernels run in the same order as in autograd's backward (``addmm`` forward; ``mm``, ``sum``
+    and ``tanh_backward`` back), so the gradients are the same bits (``test_nets`` compares
+    them).  :meth:`backward` writes each parameter's gradient into its ``grad`` in place.
+    """
+
+    def __init__(self, model, batch_size):
+        layers = list(model)
+        self.linear, between = layers[0::2], layers[1::2]
+        if (not self.linear or len(self.linear) != len(between) + 1
+                or not all(isinstance(layer, nn.Linear) for layer in self.linear)
+                or not all(isinstance(layer, nn.Tanh) for layer in between)):
+            raise TypeError('Backprop: a network of linear layers with tanh between them '
+                            '(nets.mlp) was expected')
+        self.out = [torch.empty(batch_size, layer.out_features) for layer in self.linear]
+        self.hidden = [torch.empty_like(out) for out in self.out[:-1]]
+        self.grad = [torch.empty_like(out) for out in self.out[:-1]]
+        self.x = None
+
+    def forward(self, x):
+        """The network's output for the batch ``x`` (a buffer: valid until the next call)."""
+        self.x = x
+        for k, layer in enumerate(self.linear):
+            out = torch.addmm(layer.bias, x, layer.weight.t(), out=self.out[k])
+            if k < len(self.hidden):
+                x = torch.tanh(out, out=self.hidden[k])
+        return out
+
+    def backward(self, grad):
+        """Set the parameters' gradients, given ``grad``, the loss's gradient with respect to
+        the output of the last :meth:`forward`."""
+        for k in range(len(self.linear) - 1, -1, -1):
+            layer = self.linear[k]
+            inputs = self.hidden[k - 1] if k else self.x
+            torch.mm(grad.t(), inputs, out=layer.weight.grad)
+            torch.sum(grad, 0, out=layer.bias.grad)
+            if k:
+                grad = torch.mm(grad, layer.weight, out=self.grad[k - 1])
+                _tanh_backward(grad, inputs, grad_input=grad)
+
+
+_tanh_backward = torch.ops.aten.tanh_backward.grad_input
+
+
+class MSE:
+    """The mean squared error of a network's output, ``((out - target) ** 2).mean()``, with its
+    gradient written out: the bits autograd gives for this loss and for ``mse_loss``."""
+
+    @staticmethod
+    def value(out, target):
+        return ((out - target) ** 2).mean()
+
+    @staticmethod
+    def grad(out, target):
+        d = out - target
+        return d.mul_(2.0 / d.numel())
+
+
+def train(model, loss, tensors, steps, batch_size=512, lr=3e-3, generator=None,
+          progress=None, label='training', augment=None):
+    """Minimise ``loss`` of ``model``'s output over minibatches drawn from ``tensors`` for
+    ``steps`` steps.
 
     Parameters
     ----------
-    params : iterable of torch.nn.Parameter
-        What the optimiser updates (a frozen head is simply left out).
-    loss_fn : callable
-        Takes one minibatch slice of each tensor, returns a scalar loss.
+    model : MLP
+        What the optimiser updates (a frozen head is simply not passed).
+    loss : MSE-like or callable
+        An object with ``value(out, *rest)`` and ``grad(out, *rest)``, the loss of the output
+        ``out`` of one minibatch and its gradient (:class:`MSE`): the step runs without
+        autograd (:class:`Backprop`).  Or a callable ``loss(out, *rest)`` returning a scalar
+        tensor, which autograd differentiates.
     tensors : sequence of torch.Tensor
-        Aligned along the first dimension.
+        Aligned along the first dimension: the network's input, then what the loss reads.
+    augment : callable, optional
+        ``augment(*batch)`` returns the minibatch the step uses instead (noise on the input,
+        say); called once a step, after the minibatch is drawn.
     progress : callable, optional
         ``progress(label, step, steps, loss, eta_s)`` called about ten times per fit.
 
@@ -161,9 +232,10 @@ def train(params, loss_fn, tensors, steps, batch_size=512, lr=3e-3, generator=No
     float
         The mean loss over the last tenth of the steps.
     """
-    opt = Adam(params)
+    opt = Adam(model.parameters())
     n = len(tensors[0])
     batch_size = min(batch_size, n)
+    backprop = Backprop(model, batch_size) if hasattr(loss, 'grad') else None
     report_every = max(steps // 10, 1)
     tail_from = steps - max(steps // 10, 1)
     tail = []
@@ -172,17 +244,28 @@ def train(params, loss_fn, tensors, steps, batch_size=512, lr=3e-3, generator=No
         with torch_threads(1):
             for step in range(steps):
                 idx = torch.randint(0, n, (batch_size,), generator=generator)
-                loss = loss_fn(*(t.index_select(0, idx) for t in tensors))
-                opt.zero_grad()
-                loss.backward()
+                batch = [t.index_select(0, idx) for t in tensors]
+                if augment is not None:
+                    batch = augment(*batch)
+                x, *rest = batch
+                report = progress is not None and ((step + 1) % report_every == 0
+                                                   or step + 1 == steps)
+                if backprop is None:
+                    value = loss(model(x), *rest)
+                    opt.zero_grad()
+                    value.backward()
+                else:
+                    with torch.no_grad():
+                        out = backprop.forward(x)
+                        value = loss.value(out, *rest) if report or step >= tail_from else None
+                        backprop.backward(loss.grad(out, *rest))
                 opt.step(cosine_lr(lr, step, steps))
                 if step >= tail_from:
-                    tail.append(loss.item())
-                if progress is not None and ((step + 1) % report_every == 0
-                                             or step + 1 == steps):
+                    tail.append(value.item())
+                if report:
                     elapsed = time.monotonic() - t0
                     eta = elapsed / (step + 1) * (steps - step - 1)
-                    progress(label, step + 1, steps, float(loss.item()), eta)
+                    progress(label, step + 1, steps, float(value.item()), eta)
     finally:
         opt.release()
     return float(np.mean(tail)) if tail else float('nan')
