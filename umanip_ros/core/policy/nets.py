@@ -150,7 +150,8 @@ class Backprop:
     small networks that bookkeeping costs a third of a training step.  Here the same ATen
     kernels run in the same order as in autograd's backward (``addmm`` forward; ``mm``, ``sum``
     and ``tanh_backward`` back), so the gradients are the same bits (``test_nets`` compares
-    them).  :meth:`backward` writes each parameter's gradient into its ``grad`` in place.
+    them).  :meth:`backward` writes each parameter's gradient into its ``grad`` in place (the
+    views of the optimiser's buffer that :class:`Adam` sets).
     """
 
     def __init__(self, model, batch_size):
