@@ -1,16 +1,14 @@
-"""Subscriptions and timers served by a thread of their own, outside the executor: the relay's.
+"""Subscriptions and timers served by a thread of their own, outside the executor.
 
 An rclpy executor round costs a few tenths of a millisecond of Python (it rebuilds its wait set
-from every entity of the node, parameter services included), more than relaying an input, so at a
-1 kHz input rate a round per message keeps a core busy and queues inputs behind one another; and
-every callback it runs holds the interpreter lock that the input then waits for.
-:class:`InputThread` waits on a wait set that holds only its own subscriptions and timers (as
-``rclpy.wait_for_message`` does for one), takes one message from each subscription that has
-one and calls its callback, and waits again: a wait returns at once while messages are queued,
-so a backlog is worked through in order, and a backlog on one subscription (poses) never holds
-up the next message of another (an input).  The executor never sees those entities
-(:class:`NotByTheExecutor`) and keeps the rare work (buttons, services).  A guard condition
-wakes the thread when it is to stop.
+from every entity of the node), more than relaying an input or reading a clock, so a round per
+message at 1 kHz keeps a core busy, and every callback it runs holds the interpreter lock.
+:class:`InputThread` waits on a wait set of only its own subscriptions and timers (as
+``rclpy.wait_for_message`` does for one), takes one message from each that has one, calls back
+and waits again: a backlog is worked through in order, and a backlog on one subscription (poses)
+never holds up another (an input).  The executor never sees them (:class:`NotByTheExecutor`) and
+keeps the rare work (buttons, services); on sim time :meth:`InputThread.take_clock` moves
+``/clock`` (every cycle of the simulator) here too.
 """
 
 from contextlib import ExitStack
@@ -20,8 +18,7 @@ from rclpy.callback_groups import CallbackGroup
 from rclpy.exceptions import InvalidHandle
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
-#: The longest single wait (ns); :meth:`InputThread.stop` wakes the thread before.
-WAIT_NS = 1_000_000_000
+WAIT_NS = 1_000_000_000     # the longest single wait (ns); InputThread.stop wakes it before
 
 
 class NotByTheExecutor(CallbackGroup):
@@ -38,11 +35,8 @@ class NotByTheExecutor(CallbackGroup):
 
 
 def take_waiting(subscription):
-    """The next message already queued on ``subscription``, or None; never waits.
-
-    It takes the message the way rclpy's executor does before calling back
-    (``Subscription.handle.take_message``).
-    """
+    """The next message queued on ``subscription`` (taken as rclpy's executor takes it), or
+    None; never waits."""
     try:
         with subscription.handle:
             taken = subscription.handle.take_message(subscription.msg_type, subscription.raw)
@@ -54,20 +48,18 @@ def take_waiting(subscription):
 class InputThread:
     """Callbacks of subscriptions and timers on ``node``, called by a thread of their own.
 
-    :meth:`subscribe` and :meth:`timer` create the entities (before :meth:`start`); a
-    subscription's callback gets each message as it arrives (with ``raw``: its serialized
-    bytes), a timer's is called at its period of the node's clock.  :meth:`stop` ends the thread
-    at once; call it before the node is destroyed.  A callback's exception ends the thread, and
-    the executor that spins the node raises it (through a guard condition of the node).
+    :meth:`subscribe`, :meth:`timer` and :meth:`take_clock` before :meth:`start`; a
+    subscription's callback gets each message as it arrives (with ``raw``: its bytes), a timer's
+    is called at its period of the node's clock.  :meth:`stop` ends the thread at once; call it
+    before the node is destroyed.  A callback's exception ends the thread, and the node's
+    executor raises it (through a guard condition of the node).
     """
 
     def __init__(self, node, name='input'):
         self._node = node
-        self._subscriptions = []
-        self._timers = []
-        self._stop = threading.Event()
+        self._subscriptions, self._timers = [], []
+        self._stop, self._error = threading.Event(), None
         self._wake = _rclpy.GuardCondition(node.context.handle)
-        self._error = None
         self._failed = node.create_guard_condition(self._raise_error)
         self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
 
@@ -76,6 +68,17 @@ class InputThread:
         sub = self._node.create_subscription(msg_type, topic, callback, qos,
                                              callback_group=NotByTheExecutor(), raw=raw)
         self._subscriptions.append(sub)
+        return sub
+
+    def take_clock(self):
+        """Serve the node's ``/clock`` (rclpy's time source subscribes it on sim time) in this
+        thread, its QoS events too (with the executor they would wake it, for nothing, over
+        and over), before :meth:`start`.  The subscription, or None on the wall clock."""
+        sub = self._node._time_source._clock_sub   # where rclpy (Jazzy) keeps it
+        if sub is not None:
+            for entity in (sub, *sub.event_handlers):
+                entity.callback_group = NotByTheExecutor()
+            self._subscriptions.append(sub)
         return sub
 
     def timer(self, period_s, callback):
@@ -126,8 +129,7 @@ class InputThread:
                                 timer.callback()
                     ready = wait_set.get_ready_entities('subscription')
                     for handle, pointer, sub in sub_handles:
-                        if pointer in ready:
-                            # In use for the whole loop (above): no handle context per message.
+                        if pointer in ready:   # in use for the whole loop: no context here
                             taken = handle.take_message(sub.msg_type, sub.raw)
                             if taken is not None and not self._stop.is_set():
                                 sub.callback(taken[0])
@@ -139,9 +141,8 @@ class InputThread:
             self._fail(err)
 
     def _fail(self, err):
-        # A callback (or rcl) failed: whatever executor spins the node raises it, as it would
-        # raise one of its own callbacks' errors, so the node stops with the traceback instead
-        # of living on without its input.
+        # A callback (or rcl) failed: the node's executor raises it as one of its own, so the
+        # node stops with the traceback instead of living on without its input.
         self._error = err
         self._failed.trigger()
 
