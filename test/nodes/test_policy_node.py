@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import yaml
 from geometry_msgs.msg import PoseStamped, Twist
+from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
 from std_srvs.srv import SetBool
@@ -149,6 +150,39 @@ def test_enable_stops_and_starts_the_commands(policy_graph):
     time.sleep(0.3)
     assert not probe.received()[-1][1].any()     # the last command is the zero sent on disabling
     assert probe.received(t_off + 5e7) == []     # and nothing follows
+
+
+def test_a_new_model_path_replaces_the_policy_while_disabled(policy_graph, tmp_path):
+    graph, node, probe = policy_graph(enabled=False)
+    # A slow policy: a constant (0.02, -0.01) m/s, under the clamp.
+    rng = np.random.default_rng(1)
+    states = rng.uniform([0.4, -0.2], [0.7, 0.2], size=(200, 2))
+    slow = BCPolicy(hidden=(8,), steps=300, random_state=0).fit(
+        states, np.tile([0.02, -0.01], (200, 1)), state_names=('x', 'y'),
+        action_names=('vx', 'vy')).save(tmp_path / 'slow')
+    params = probe.node.create_client(SetParameters, '/policy/set_parameters')
+
+    def set_model(path):
+        request = SetParameters.Request(parameters=[
+            Parameter('model_path', value=str(path)).to_parameter_msg()])
+        return graph.call(params, request, 'set_parameters').results[0]
+
+    bad = set_model(tmp_path / 'nowhere')
+    assert not bad.successful and 'no such policy directory' in bad.reason
+    assert set_model(slow).successful
+    assert node.get_parameter('model_path').value == str(slow)
+    assert probe.set_enabled(True).success
+    refused = set_model(tmp_path / 'nowhere')
+    assert not refused.successful and 'disable it' in refused.reason
+    t0 = time.time_ns()
+    for _ in range(10):
+        probe.send_pose(0.55, 0.1)
+        time.sleep(0.02)
+    graph.wait_for(lambda: any(c.any() for _, c in probe.received(t0)), 5.0, 'a command')
+    expected = [*load_policy(slow).predict(np.array([0.55, 0.1])), 0, 0, 0, 0]
+    assert abs(expected[0] - 0.02) < 0.005 and abs(expected[1] + 0.01) < 0.005
+    for c in [c for _, c in probe.received(t0) if c.any()]:
+        np.testing.assert_allclose(c, expected, atol=1e-12)
 
 
 @pytest.mark.parametrize('case', ['missing', 'empty', 'corrupt', 'nested'])

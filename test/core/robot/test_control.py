@@ -9,7 +9,8 @@ from umanip_ros.core.data.schema import TOOL_DOWN_QUAT
 from umanip_ros.core.errors import ConfigError, DataError
 from umanip_ros.core.robot import iiwa7
 from umanip_ros.core.robot.control import (
-    clamp_twist, PolicyController, rotate_twist, TaskCommand, TwistController, Watchdog)
+    clamp_twist, PolicyController, PolicyGate, rotate_twist, status_change, TaskCommand,
+    TwistController, Watchdog)
 
 MS = 1_000_000
 #: A flange turned 180 degrees about x (the issue's example) and the tool pointing down (180
@@ -215,6 +216,85 @@ def test_policy_controller_reads_other_state_and_action_names():
 
     with pytest.raises(ConfigError, match='action_names'):
         PolicyController(Unknown(), 1.0, 1.0, 0.1)
+
+
+def test_policy_controller_says_what_drives_what():
+    ctl = PolicyController(_Fixed(), 0.1, 0.2, 0.1)
+    assert ctl.describe('/pose', '/twist') == ('_Fixed from (x, y) of /pose to (vx, vy) of '
+                                               '/twist, at most 0.1 m/s and 0.2 rad/s')
+    assert ctl.describe().startswith('_Fixed from (x, y) of /lbr/state/pose to (vx, vy) of '
+                                     '/lbr/command/twist')
+
+
+def test_a_status_change_is_logged_once_and_not_between_acting_statuses():
+    assert status_change(None, 'ok') == ('info', 'pose received: commanding the robot')
+    assert status_change('ok', 'clamped') is None and status_change('clamped', 'ok') is None
+    assert status_change('ok', 'ok') is None and status_change('stale', 'stale') is None
+    assert status_change('ok', 'stale') == ('warn', 'the pose is stale: sending zero')
+    assert status_change('stale', 'no pose') == ('warn', 'no valid pose yet: sending zero')
+    assert status_change(None, 'bad action') == (
+        'warn', 'the policy gave a non-finite action: sending zero')
+    assert status_change('bad action', 'clamped')[0] == 'info'
+
+
+def _gate(gain=1.0):
+    sent = []
+    ctl = PolicyController(_Fixed(gain), 1.0, 1.0, 0.1, twist_in_tip_frame=False, plane_z=0.3)
+    return PolicyGate(ctl, lambda twist: sent.append(np.array(twist))), sent
+
+
+def test_the_gate_sends_only_while_enabled_and_a_zero_when_disabled():
+    gate, sent = _gate()
+    assert gate.pose(0, pose((0.3, 0.2, 0.3))) is None
+    assert gate.tick(10 * MS) is None and sent == []      # disabled: nothing goes out
+    gate.enable(True)
+    assert gate.tick(10 * MS) == ('info', 'pose received: commanding the robot')
+    assert gate.tick(20 * MS) is None                     # the same status: no second line
+    np.testing.assert_allclose(sent[-1], [0.3, 0.2, 0, 0, 0, 0], atol=1e-12)
+    assert gate.tick(200 * MS) == ('warn', 'the pose is stale: sending zero')
+    assert not sent[-1].any()
+    gate.enable(False)
+    assert len(sent) == 4 and not sent[-1].any()          # the zero of the disable
+    assert gate.tick(210 * MS) is None and len(sent) == 4
+
+
+def test_the_gate_swaps_the_model_only_while_disabled():
+    gate, sent = _gate(gain=1.0)
+    other = PolicyController(_Fixed(gain=0.5), 1.0, 1.0, 0.1, twist_in_tip_frame=False,
+                             plane_z=0.3)
+    gate.enable(True)
+    with pytest.raises(ConfigError, match='disable it'):
+        gate.swap(lambda: pytest.fail('built while enabled'))
+    gate.enable(False)
+    gate.swap(lambda: other)
+    assert gate.controller is other
+    gate.pose(0, pose((0.4, 0.2, 0.3)))
+    gate.enable(True)
+    gate.tick(10 * MS)
+    np.testing.assert_allclose(sent[-1], [0.2, 0.1, 0, 0, 0, 0], atol=1e-12)
+
+
+def test_a_disable_is_never_followed_by_a_command_computed_before_it():
+    # The input thread ticks while another thread disables: whatever the interleaving, the
+    # last twist out is the disable's zero.
+    import threading
+    for _ in range(20):
+        gate, sent = _gate()
+        gate.pose(0, pose((0.3, 0.2, 0.3)))
+        gate.enable(True)
+        stop = threading.Event()
+
+        def ticking():
+            while not stop.is_set():
+                gate.tick(10 * MS)
+        thread = threading.Thread(target=ticking)
+        thread.start()
+        while len(sent) < 50:
+            pass
+        gate.enable(False)
+        stop.set()
+        thread.join()
+        assert not sent[-1].any() and sent[-2].any()
 
 
 # ------------------------------------------------------------------------------------------------

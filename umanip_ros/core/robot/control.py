@@ -16,14 +16,15 @@ nanoseconds of whatever clock the caller uses (the node's ROS clock, so ``use_si
 """
 
 import math
+import threading
 
 import numpy as np
 
 from umanip_ros.core import checks
 from umanip_ros.core.data.cdr import finite_floats
 from umanip_ros.core.data.schema import (
-    DEFAULT_ACTION, DEFAULT_STATE, field_columns, POSE_FIELDS, POSE_FRAME, TOOL_DOWN_QUAT,
-    TWIST_FIELDS)
+    COMMAND_TOPIC, DEFAULT_ACTION, DEFAULT_STATE, field_columns, POSE_FIELDS, POSE_FRAME,
+    POSE_TOPIC, TOOL_DOWN_QUAT, TWIST_FIELDS)
 from umanip_ros.core.errors import ConfigError, DataError
 from umanip_ros.core.robot import iiwa7
 
@@ -33,6 +34,8 @@ ZERO_FLOATS = (0.0,) * 6
 #: :meth:`PolicyController.command`): what a node logs.
 ZERO_REASONS = {'no pose': 'no valid pose yet', 'stale': 'the pose is stale',
                 'bad action': 'the policy gave a non-finite action'}
+#: The statuses of a command that moves the robot (every other one is a zero).
+ACTING = ('ok', 'clamped')
 #: 1/s: a sender corrects a height or orientation error at this rate.  The driver's damping
 #: couples a planar command into vz and rotation, which a proportional hold answers with a
 #: steady error of that coupling over the gain (a few mm at full speed at the far edge of the
@@ -352,6 +355,12 @@ class PolicyController:
     def max_angular(self):
         return self.sender.max_angular
 
+    def describe(self, pose_topic=POSE_TOPIC, command_topic=COMMAND_TOPIC):
+        """One line on what drives what: the policy's type, its fields and the speed limits."""
+        return (f'{type(self.policy).__name__} from ({", ".join(self.state_names)}) of '
+                f'{pose_topic} to ({", ".join(self.action_names)}) of {command_topic}, at most '
+                f'{self.max_linear:g} m/s and {self.max_angular:g} rad/s')
+
     def pose(self, t_ns, pose7, frame_id=POSE_FRAME):
         """Take a pose received at ``t_ns``.
 
@@ -402,6 +411,66 @@ class PolicyController:
         twist = np.zeros(6)
         twist[self._action_cols] = action
         return self.sender.command(now_ns, twist)
+
+
+def status_change(before, status):
+    """``(level, text)`` to log when a command's status goes from ``before`` to ``status``, or
+    None: a change between acting and sending zero (or between two reasons for zero), never a
+    line per command."""
+    if status == before or (status in ACTING and before in ACTING):
+        return None
+    if status in ACTING:
+        return 'info', 'pose received: commanding the robot'
+    return 'warn', f'{ZERO_REASONS[status]}: sending zero'
+
+
+class PolicyGate:
+    """The policy node between its two threads: the :class:`PolicyController` that drives,
+    whether it may, and what goes out, under one lock.
+
+    The input thread calls :meth:`pose` and :meth:`tick`, the executor :meth:`enable` and
+    :meth:`swap`; no command computed before a disable follows the zero that the disable sends,
+    and the model changes only while disabled.  ``send(twist6)`` publishes.
+    """
+
+    def __init__(self, controller, send):
+        self.controller = controller
+        self._send = send
+        self._lock = threading.Lock()
+        self.enabled = False
+        self._status = None
+
+    def pose(self, t_ns, pose7, frame_id=POSE_FRAME):
+        """:meth:`PolicyController.pose` of the controller driving."""
+        return self.controller.pose(t_ns, pose7, frame_id)
+
+    def tick(self, now_ns):
+        """A command period: the command goes out while enabled.  Returns what to log of its
+        status (:func:`status_change`), or None."""
+        with self._lock:
+            if not self.enabled:
+                return None
+            command, status = self.controller.command(now_ns)
+            self._send(command)
+            change = status_change(self._status, status)
+            self._status = status
+        return change
+
+    def enable(self, on):
+        """Switch on, or off with one zero sent: the robot stops now rather than after the
+        driver's command timeout."""
+        with self._lock:
+            self.enabled, self._status = bool(on), None
+            if not on:
+                self._send(ZERO_TWIST)
+
+    def swap(self, make):
+        """Drive with the controller ``make()`` builds (loading a model, say) from the next
+        command on; ConfigError while enabled, before ``make`` is called."""
+        with self._lock:
+            if self.enabled:
+                raise ConfigError('the policy is enabled; disable it (~/enable false) first')
+            self.controller = make()
 
 
 def _names(policy, attr, size_attr, default):
