@@ -147,6 +147,10 @@ def test_shortened_demo(tmp_path, mode):
     if mode == '--processes':
         for node in ('iiwa_sim', 'ee_pose', 'scripted_teacher', 'teleop_relay'):
             assert (out / SCENARIO / 'logs' / 'record' / f'{node}.log').is_file(), node
+        # One evaluation graph: the policy node took each model in turn (model_path).
+        policy_log = (out / SCENARIO / 'logs' / 'evaluate' / 'policy.log').read_text()
+        for name, model in entry['outputs']['models'].items():
+            assert f'{model}: ' in policy_log, name
     plots = entry['outputs']['plots']
     assert plots and all(os.path.isfile(p) for p in plots)
     for name, model in entry['outputs']['models'].items():

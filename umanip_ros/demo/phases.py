@@ -5,7 +5,7 @@ the session holds the demonstrations, with the ``coach`` beside the relay (its f
 each demonstration goes into the log), calls ``/curator/resolve_conflicts`` on it, takes the
 coach's last report on the same bags and trains the mixture-density baseline;
 :func:`evaluate_policies` drives the simulated arm with the ``policy`` node from the
-evaluator's start points, one model after the other, each trial decided by
+evaluator's start points, one model after the other in one graph, each trial decided by
 :class:`umanip_ros.core.evaluation.trials.Trial`.
 """
 
@@ -136,31 +136,34 @@ def _coach_report(w, graph, n_bags, tag, log):
 
 
 def evaluate_policies(scenario, out, models, n_trials, opts, log):
-    """Phase 2: drive the arm with the policy node, one model after the other, from each start."""
+    """Phase 2: drive the arm with the policy node from each start, one model after the other.
+
+    One graph for all the models: the policy node, disabled between them, takes the next one
+    through its ``model_path`` parameter, so the simulator and the nodes start once.
+    """
     tag = f'[{scenario.name}]'
     source = str(Path(scenario.source).resolve())
     starts = evaluation_starts(scenario, n_trials)
     evaluations, rtf = {}, {}
-    for name, model in models.items():
-        # A fresh graph per policy: nodes in this process cannot be swapped under a spinning
-        # executor, and the sim's clock starts again at 0 for everybody.
-        graph = Graph(opts.processes, out / 'logs' / f'evaluate_{name}')
-        try:
-            w = graph.watch
-            graph.start('iiwa_sim', scenario=source, publish_clock=True,
-                        real_time_factor=float(opts.eval_rtf))
-            graph.start('ee_pose')
-            # No relay in this graph: the policy drives alone (relay_node '').
-            graph.start('policy', model_path=model, enabled=False, relay_node='',
-                        plane_z=float(scenario.height))
-            _wait(lambda: w.client('set_bool', '/policy/enable').service_is_ready(),
-                  START_TIMEOUT_S, f'{tag} /policy/enable', graph)
-            # The poses must reach this node before the first reset: the unpaced simulator
-            # runs on meanwhile, and an arm at rest drifts (about 5 mm a minute of sim time), so
-            # a reset made before discovery had finished could be minutes of sim time old, and
-            # out of the settle tolerance, when the first pose arrived.
-            _wait(lambda: w.now_s() >= 0, START_TIMEOUT_S, f'{tag} a pose on {POSE_TOPIC}',
-                  graph)
+    graph = Graph(opts.processes, out / 'logs' / 'evaluate')
+    try:
+        w = graph.watch
+        graph.start('iiwa_sim', scenario=source, publish_clock=True,
+                    real_time_factor=float(opts.eval_rtf))
+        graph.start('ee_pose')
+        # No relay in this graph: the policy drives alone (relay_node '').
+        graph.start('policy', model_path=next(iter(models.values())), enabled=False,
+                    relay_node='', plane_z=float(scenario.height))
+        _wait(lambda: w.client('set_bool', '/policy/enable').service_is_ready(),
+              START_TIMEOUT_S, f'{tag} /policy/enable', graph)
+        # The poses must reach this node before the first reset: the unpaced simulator runs on
+        # meanwhile, and an arm at rest drifts (about 5 mm a minute of sim time), so a reset
+        # made before discovery had finished could be minutes of sim time old, and out of the
+        # settle tolerance, when the first pose arrived.
+        _wait(lambda: w.now_s() >= 0, START_TIMEOUT_S, f'{tag} a pose on {POSE_TOPIC}', graph)
+        for name, model in models.items():
+            # Disabled after every trial: the node takes the next model now.
+            w.set_parameters('policy', model_path=model)
             trials = []
             wall0, sim0 = time.monotonic(), w.now_s()
             for k, start in enumerate(starts):
@@ -170,11 +173,11 @@ def evaluate_policies(scenario, out, models, n_trials, opts, log):
                 log(f'{tag} {name:8s} trial {k + 1:2d}/{len(starts)}: {trial.outcome:9s} '
                     f'after {trial.duration_s:5.1f} s{extra}')
             rtf[name] = (w.now_s() - sim0) / max(time.monotonic() - wall0, 1e-9)
-        finally:
-            graph.close()
-        evaluations[name] = r = summarize(scenario, trials)
-        log(f'{tag} {name}: {r.successes}/{r.trials} successes, {r.collisions} collisions, '
-            f'{r.timeouts} timeouts (sim time / wall time {rtf[name]:.1f})')
+            evaluations[name] = r = summarize(scenario, trials)
+            log(f'{tag} {name}: {r.successes}/{r.trials} successes, {r.collisions} collisions, '
+                f'{r.timeouts} timeouts (sim time / wall time {rtf[name]:.1f})')
+    finally:
+        graph.close()
     return evaluations, rtf
 
 
