@@ -142,7 +142,7 @@ def cmd_demo(args):
     results = demo.run(scenarios, out, n_demos=args.demos, n_trials=args.trials,
                        params=_params(args), processes=args.processes,
                        domain_id=args.domain_id, record_rtf=args.record_rtf,
-                       eval_rtf=args.eval_rtf, log=log, progress=ProgressPrinter())
+                       eval_rtf=args.eval_rtf, log=log)
     return _print_results(results, out)
 
 

@@ -122,3 +122,29 @@ def test_sending_to_a_child_that_died_leaves_the_error_to_result():
     call.send('anything')
     with pytest.raises(UmanipError, match=r'exit code 4'):
         call.result()
+
+
+def _niceness_and_sum(inbox, values):
+    return os.nice(0), float(sum(values)), os.getpid()
+
+
+def _raise_data_error(inbox):
+    raise DataError('no bags in the session')
+
+
+def test_a_spawned_call_runs_beside_threads_at_a_lower_priority():
+    # A parent with another thread may not fork; a spawned child starts afresh instead.
+    stop = threading.Event()
+    thread = threading.Thread(target=stop.wait, daemon=True)
+    thread.start()
+    try:
+        assert not forked.can_fork()
+        call = forked.ForkedCall(_niceness_and_sum, [1.0, 2.5], spawn=True, nice=5)
+        niceness, total, pid = call.result()
+        assert total == 3.5 and pid != os.getpid()
+        assert niceness == min(os.nice(0) + 5, 19)
+        with pytest.raises(DataError, match='no bags'):
+            forked.ForkedCall(_raise_data_error, spawn=True).result()
+    finally:
+        stop.set()
+        thread.join()

@@ -112,7 +112,8 @@ def test_shortened_demo(tmp_path, mode):
     for name in POLICIES:
         for k in range(1, TRIALS + 1):
             assert f'{name:8s} trial {k:2d}/{TRIALS}:' in text
-    assert 'ETA' in text and 's left' in text
+    assert 's left' in text     # the curator's training progress
+    assert f'[{SCENARIO}] mdn trained in the background in' in text
     assert 'clusters:' in text and str(out / 'results.json') in text
     # The coach beside the relay: its feedback in the log, its last report in the results,
     # the same decision as the curator's on the same bags.

@@ -15,6 +15,10 @@ Two rules make the fork safe:
   the child.  The ``umanip`` command line has one thread; a ROS node's executor does not.
 - The child runs torch on one thread: the GNU OpenMP pool of torch's CPU build hangs in a
   child forked after the parent used it, and on one thread torch never enters it.
+
+A process with threads starts its child with ``spawn=True`` instead (a fresh interpreter, the
+arguments pickled), and work that should only take a spare core with ``nice``: the demo trains
+its mixture-density policy so while the trials run.
 """
 
 import multiprocessing
@@ -80,15 +84,23 @@ class ForkedCall:
         Handed over by the fork, not pickled.
     name : str, optional
         Names the child in error messages (default ``fn``'s name).
+    spawn : bool, optional
+        Start a fresh interpreter instead of forking, for a parent with threads (a ROS graph):
+        ``fn`` must be importable and ``args`` must pickle.
+    nice : int, optional
+        Lower the child's priority by this much (``os.nice``): work that may wait for a spare
+        core.
     """
 
-    def __init__(self, fn, *args, name=None):
-        context = multiprocessing.get_context(_FORK)
+    def __init__(self, fn, *args, name=None, spawn=False, nice=0):
+        context = multiprocessing.get_context('spawn' if spawn else _FORK)
         self.name = name or getattr(fn, '__name__', 'worker')
         self._results, results_end = context.Pipe(duplex=False)
         inbox_end, self._inbox = context.Pipe(duplex=False)
+        # A fork copies the parent's ends, which the child must close; a spawn gets none.
+        parent_ends = () if spawn else (self._results, self._inbox)
         self._process = context.Process(
-            target=_child, args=(results_end, inbox_end, (self._results, self._inbox), fn, args),
+            target=_child, args=(results_end, inbox_end, parent_ends, fn, args, nice),
             name=self.name, daemon=True)
         self._process.start()
         results_end.close()
@@ -128,9 +140,11 @@ class ForkedCall:
         self._inbox.close()
 
 
-def _child(send, inbox_end, parent_ends, fn, args):
+def _child(send, inbox_end, parent_ends, fn, args, nice=0):
     for end in parent_ends:     # the fork copied them; the parent's alone must hold them
         end.close()
+    if nice:
+        os.nice(nice)
     torch = sys.modules.get('torch')
     if torch is not None:
         torch.set_num_threads(1)

@@ -37,7 +37,7 @@ def check_scenarios(scenarios):
 
 
 def run(scenarios, out, n_demos=None, n_trials=None, params=None, processes=True,
-        domain_id=None, record_rtf=4.0, eval_rtf=0.0, log=print, progress=None):
+        domain_id=None, record_rtf=4.0, eval_rtf=0.0, log=print):
     """Run the demo on ``scenarios`` (Scenario objects); returns the ``results.json`` dict.
 
     Planar scenarios only (:func:`check_scenarios`).
@@ -62,10 +62,14 @@ def run(scenarios, out, n_demos=None, n_trials=None, params=None, processes=True
         sc_out = out / sc.name
         sc_out.mkdir(parents=True, exist_ok=True)
         demos = sc.demonstrations if n_demos is None else int(n_demos)
-        summary, models, n_bags, coach = record_and_curate(sc, sc_out, demos, params, opts,
-                                                           log, progress)
+        summary, models, n_bags, coach, mdn = record_and_curate(sc, sc_out, demos, params,
+                                                                opts, log)
         t_record = time.monotonic() - t
-        evaluations, rtf = evaluate_policies(sc, sc_out, models, n_trials, opts, log)
+        try:
+            evaluations, rtf = evaluate_policies(sc, sc_out, models, n_trials, opts, log,
+                                                 pending={'mdn': mdn})
+        finally:
+            mdn.cancel()    # stops it if the evaluation failed before it was needed
         plot = plot_trials(sc_out / 'trials.png', sc, evaluations)
         results['scenarios'][sc.name] = results_entry(
             sc, summary, n_bags, evaluations,

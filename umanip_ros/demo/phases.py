@@ -3,7 +3,8 @@
 :func:`record_and_curate` lets the scripted teacher demonstrate through the relay's buttons until
 the session holds the demonstrations, with the ``coach`` beside the relay (its feedback after
 each demonstration goes into the log), calls ``/curator/resolve_conflicts`` on it, takes the
-coach's last report on the same bags and trains the mixture-density baseline;
+coach's last report on the same bags and starts the mixture-density baseline's training in
+the background;
 :func:`evaluate_policies` drives the simulated arm with the ``policy`` node from the
 evaluator's start points, one model after the other in one graph, each trial decided by
 :class:`umanip_ros.core.evaluation.trials.Trial`.
@@ -23,6 +24,7 @@ from umanip_ros.core.errors import UmanipError
 from umanip_ros.core.evaluation.pointmass import evaluation_starts
 from umanip_ros.core.evaluation.results import train_mdn
 from umanip_ros.core.evaluation.trials import summarize, Trial
+from umanip_ros.core.forked import ForkedCall
 from umanip_ros.demo.graph import CALL_TIMEOUT_S, Graph, START_TIMEOUT_S
 
 SETTLE_TOLERANCE_M = 0.005
@@ -30,6 +32,8 @@ SETTLE_TOLERANCE_M = 0.005
 #: The coach runs at lowered priority beside the recording and the training, so it may lag; the
 #: demo then takes its latest report and says so.
 COACH_WAIT_S = 60.0
+#: The MDN's training gives way to the trials (os.nice).
+MDN_NICE = 10
 
 
 def _wait(predicate, timeout_s, what, graph, poll_s=0.05):
@@ -44,9 +48,13 @@ def _wait(predicate, timeout_s, what, graph, poll_s=0.05):
         time.sleep(poll_s)
 
 
-def record_and_curate(scenario, out, n_demos, params, opts, log, progress):
+def record_and_curate(scenario, out, n_demos, params, opts, log):
     """Phase 1: record the demonstrations through the relay with the coach beside it, curate
-    them, take the coach's last report, train the MDN."""
+    them, take the coach's last report, start the MDN's training (:func:`start_mdn`).
+
+    Returns ``(summary, models, n_bags, coach, mdn)``: ``mdn`` is the training's
+    :class:`~umanip_ros.core.forked.ForkedCall` (``models['mdn']`` exists once it is done).
+    """
     tag = f'[{scenario.name}]'
     source = str(Path(scenario.source).resolve())
     graph = Graph(opts.processes, out / 'logs' / 'record')
@@ -63,12 +71,13 @@ def record_and_curate(scenario, out, n_demos, params, opts, log, progress):
         # simulated driver reads (its default, as the current driver's).
         graph.start('teleop_relay', output_dir=str(out), session='demos',
                     plane_z=float(scenario.height))
-        # The teacher's first button press must find the relay listening.
+        # Started beside the others: the teacher presses nothing before the demo asks it to,
+        # and the demo asks once the relay is up and its buttons have matched the relay.
+        graph.start('scripted_teacher', scenario=source, demonstrations=int(n_demos))
         if not w.client('trigger', '/teleop_relay/start_demo').wait_for_service(
                 timeout_sec=START_TIMEOUT_S):
             graph.check_alive()
             raise UmanipError('teleop_relay did not come up')
-        graph.start('scripted_teacher', scenario=source, demonstrations=int(n_demos))
         _wait(lambda: w.count_publishers(SPACENAV_JOY_TOPIC) and
               w.count_subscribers(SPACENAV_JOY_TOPIC) and
               w.client('trigger', '/scripted_teacher/start_demo').service_is_ready(),
@@ -106,11 +115,27 @@ def record_and_curate(scenario, out, n_demos, params, opts, log, progress):
     finally:
         graph.close()
 
-    log(f'{tag} training the mixture-density policy on the raw data')
-    train_mdn(session, params, out, progress)
+    mdn = start_mdn(session, params, out, tag, log)
     models = {'raw': summary['outputs']['policy_raw'], 'curated': summary['outputs']['policy'],
               'mdn': str(out / 'policy_mdn')}
-    return summary, models, len(bags), coach
+    return summary, models, len(bags), coach, mdn
+
+
+def start_mdn(session, params, out, tag, log):
+    """Train the mixture-density policy on the raw data in a child process of lower priority,
+    while the trials of the other policies run: they leave a part of a core unused, and the
+    training has it.  Returns the :class:`~umanip_ros.core.forked.ForkedCall`; its result is
+    the training's time (s).  A fresh interpreter (``spawn``): this process has threads."""
+    log(f'{tag} training the mixture-density policy on the raw data, in the background (nice '
+        f'{MDN_NICE}) while the other policies are evaluated')
+    return ForkedCall(_train_mdn, session, params, out, name='training the MDN', spawn=True,
+                      nice=MDN_NICE)
+
+
+def _train_mdn(_inbox, session, params, out):
+    t = time.monotonic()
+    train_mdn(session, params, out)
+    return time.monotonic() - t
 
 
 def _coach_report(w, graph, n_bags, tag, log):
@@ -135,12 +160,15 @@ def _coach_report(w, graph, n_bags, tag, log):
     return status
 
 
-def evaluate_policies(scenario, out, models, n_trials, opts, log):
+def evaluate_policies(scenario, out, models, n_trials, opts, log, pending=None):
     """Phase 2: drive the arm with the policy node from each start, one model after the other.
 
     One graph for all the models: the policy node, disabled between them, takes the next one
     through its ``model_path`` parameter, so the simulator and the nodes start once.
+    ``pending`` maps a model still being trained to its :class:`ForkedCall`, waited for before
+    its trials (the first model must be there).
     """
+    pending = pending or {}
     tag = f'[{scenario.name}]'
     source = str(Path(scenario.source).resolve())
     starts = evaluation_starts(scenario, n_trials)
@@ -162,6 +190,11 @@ def evaluate_policies(scenario, out, models, n_trials, opts, log):
         # settle tolerance, when the first pose arrived.
         _wait(lambda: w.now_s() >= 0, START_TIMEOUT_S, f'{tag} a pose on {POSE_TOPIC}', graph)
         for name, model in models.items():
+            if name in pending:
+                t = time.monotonic()
+                trained = pending[name].result()
+                log(f'{tag} {name} trained in the background in {trained:.0f} s (waited '
+                    f'{time.monotonic() - t:.0f} s for it)')
             # Disabled after every trial: the node takes the next model now.
             w.set_parameters('policy', model_path=model)
             trials = []
