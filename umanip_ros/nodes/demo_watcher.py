@@ -12,6 +12,7 @@ executor round for each would take the CPU from the simulator the trials wait fo
 import json
 import threading
 
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.srv import SetParameters
@@ -24,7 +25,7 @@ from std_srvs.srv import SetBool, Trigger
 
 from umanip_ros.core.data.schema import CONTACT_TOPIC, POSE_TOPIC
 from umanip_ros.core.errors import UmanipError
-from umanip_ros.nodes import convert
+from umanip_ros.nodes import convert, wire
 from umanip_ros.nodes.input_thread import InputThread
 from umanip_ros.nodes.qos import LATCHED
 
@@ -62,7 +63,8 @@ class DemoWatcher(Node):
         self.create_subscription(String, COACH_STATUS_TOPIC, self._on_coach, LATCHED,
                                  callback_group=self._group)
         self._input = InputThread(self, name='umanip_demo-input')
-        self._input.subscribe(PoseStamped, POSE_TOPIC, self._on_pose, qos_profile_sensor_data)
+        self._input.subscribe(PoseStamped, POSE_TOPIC, self._on_pose, qos_profile_sensor_data,
+                              raw=True)
         self._input.subscribe(DiagnosticArray, CONTACT_TOPIC, self._on_contact, 10)
         self._input.start()
 
@@ -74,9 +76,10 @@ class DemoWatcher(Node):
         with self.lock:
             self.coach = json.loads(msg.data)
 
-    def _on_pose(self, msg):
-        xy = convert.pose_to_array(msg)[:2]
-        t = convert.time_to_ns(msg.header.stamp) * 1e-9
+    def _on_pose(self, data):
+        # As bytes: the stamp and the position without a message object, 100 per sim second.
+        xy = np.array(wire.pose_stamped_from_bytes(data)[0][:2])
+        t = wire.stamp_ns_from_bytes(data) * 1e-9
         with self.lock:
             self.xy, self.pose_s = xy, t
             self._end_trial_if(lambda trial: trial.pose(t, xy))

@@ -13,6 +13,7 @@ round per message would cost more than the kinematics.
 """
 
 import sys
+from types import SimpleNamespace
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
@@ -22,10 +23,11 @@ from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 
 from umanip_ros.core import checks
+from umanip_ros.core.data.cdr import pose_stamped_to_cdr
 from umanip_ros.core.data.schema import robot_names, ROBOT_NAME
 from umanip_ros.core.errors import DataError, UmanipError
 from umanip_ros.core.robot import iiwa7
-from umanip_ros.nodes import convert
+from umanip_ros.nodes import convert, wire
 from umanip_ros.nodes.input_thread import InputThread
 from umanip_ros.nodes.run import declare_parameters, run_node
 from umanip_ros.nodes.throttle import WarnThrottle
@@ -64,27 +66,29 @@ class EndEffectorPublisher(Node):
         self._pub = self.create_publisher(PoseStamped, names['pose'], POSE_QOS)
         self._input = InputThread(self, name='ee_pose-input')
         self._input.subscribe(JointState, self._topic, self._on_joint_state,
-                              qos_profile_sensor_data)
+                              qos_profile_sensor_data, raw=True)
         self._input.start()
         self.get_logger().info(f'{self._topic} -> {names["pose"]}: {names["ee_frame"]} + '
                                f'{offset.tolist()} m in {self._frame}')
 
-    def _on_joint_state(self, msg):
+    def _on_joint_state(self, data):
+        # As bytes both ways: no message object in, none out (nodes/wire.py, core/data/cdr.py).
         try:
-            q = self._positions(msg)
+            stamp_ns, names, positions = wire.joint_state_from_bytes(data)
+            q = self._positions(names, positions)
             position, quat = iiwa7.forward_kinematics(q, self._tool_offset)
         except (KeyError, UmanipError) as err:
             self.skipped += 1
             self._throttled(
                 f'{self._topic}: skipping a bad joint state ({self.skipped} so far): {err}')
             return
-        self._pub.publish(convert.array_to_pose(np.concatenate([position, quat]),
-                                                msg.header.stamp, self._frame))
+        self._pub.publish(pose_stamped_to_cdr(stamp_ns, self._frame, [*position, *quat]))
 
-    def _positions(self, msg):
-        if len(msg.position) != len(msg.name):
-            raise DataError(f'{len(msg.name)} names but {len(msg.position)} positions')
-        q, _ = convert.joint_state_to_arrays(msg, self._joint_names)
+    def _positions(self, names, positions):
+        if len(positions) != len(names):
+            raise DataError(f'{len(names)} names but {len(positions)} positions')
+        q, _ = convert.joint_state_to_arrays(
+            SimpleNamespace(name=names, position=positions, velocity=()), self._joint_names)
         # forward_kinematics rejects NaN / inf with a DataError.
         return q
 

@@ -1,4 +1,5 @@
-"""Serialized messages read without a message object, for the relay's 1 kHz inputs and poses.
+"""Serialized messages read without a message object: the relay's 1 kHz inputs and poses, the
+poses of the policy node and of the demo's watcher, the joint states of ``ee_pose``.
 
 The bytes are read directly (:mod:`umanip_ros.core.data.cdr`); what that does not take (another
 encapsulation) goes through rclpy's deserializer and :mod:`umanip_ros.nodes.convert`.
@@ -6,6 +7,7 @@ encapsulation) goes through rclpy's deserializer and :mod:`umanip_ros.nodes.conv
 
 from geometry_msgs.msg import PoseStamped, Twist
 from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import JointState
 
 from umanip_ros.core.data import cdr
 from umanip_ros.core.errors import DataError
@@ -29,3 +31,20 @@ def pose_stamped_from_bytes(data):
     except DataError:
         msg = deserialize_message(data, PoseStamped)
         return convert.pose_to_array(msg), msg.header.frame_id, lambda: serialize_message(msg)
+
+
+def stamp_ns_from_bytes(data):
+    """The header stamp (ns) of a PoseStamped's serialized bytes."""
+    try:
+        return cdr.stamp_ns_from_cdr(data)
+    except DataError:
+        return convert.time_to_ns(deserialize_message(data, PoseStamped).header.stamp)
+
+
+def joint_state_from_bytes(data):
+    """``(stamp_ns, names, positions)`` of a JointState's serialized bytes."""
+    try:
+        return cdr.joint_state_from_cdr(data)
+    except DataError:
+        msg = deserialize_message(data, JointState)
+        return convert.time_to_ns(msg.header.stamp), list(msg.name), list(msg.position)

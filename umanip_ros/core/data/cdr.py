@@ -9,7 +9,8 @@ cost.  The bytes are exactly what rclpy and rosbags produce for the same message
 A PoseStamped is the header (``stamp.sec`` int32, ``stamp.nanosec`` uint32, ``frame_id`` as a
 uint32 length with the closing NUL, then its bytes) and seven float64 (``position``,
 ``orientation``) from the next 8-byte boundary of the body (4-byte in XCDR2).  The relay reads
-the frame and the seven numbers of every pose from the bytes and records the bytes as received.
+the frame and the seven numbers of every pose from the bytes and records the bytes as received,
+and the demo's watcher its stamp too (:func:`stamp_ns_from_cdr`).
 """
 
 import math
@@ -30,6 +31,8 @@ _LITTLE, _BIG = struct.Struct('<6d'), struct.Struct('>6d')
 _LAYOUT = {CDR_LE: ('<', 8), CDR_BE: ('>', 8), CDR2_LE: ('<', 4), CDR2_BE: ('>', 4)}
 _POSE = {order: (struct.Struct(order + 'I'), struct.Struct(order + '7d')) for order in '<>'}
 _TWIST = {CDR_LE: _LITTLE, CDR2_LE: _LITTLE, CDR_BE: _BIG, CDR2_BE: _BIG}
+_STAMP = {order: struct.Struct(order + 'iI') for order in '<>'}
+_U32 = {order: struct.Struct(order + 'I') for order in '<>'}
 #: Bytes of a Twist: the header and the six doubles.
 TWIST_CDR_SIZE = len(CDR_LE) + _TWIST[CDR_LE].size
 
@@ -77,6 +80,24 @@ def twist_from_cdr(data):
     return packer.unpack_from(data, len(CDR_LE))
 
 
+def stamp_ns_from_cdr(data):
+    """The header stamp (ns) of a message that begins with a ``std_msgs/Header`` (a
+    PoseStamped, a JointState), from its CDR bytes: ``stamp.sec`` int32 and ``stamp.nanosec``
+    uint32 first in the body, in every encapsulation here.
+
+    Raises
+    ------
+    DataError
+        Another encapsulation, or too short; the general deserializer reads those.
+    """
+    layout = _LAYOUT.get(bytes(data[:4]))
+    if layout is None or len(data) < len(CDR_LE) + 8:
+        raise DataError(f'not a plain CDR message with a header: {len(data)} bytes with '
+                        f'encapsulation {bytes(data[:4]).hex()}')
+    sec, nanosec = _STAMP[layout[0]].unpack_from(data, len(CDR_LE))
+    return sec * 1_000_000_000 + nanosec
+
+
 def pose_stamped_from_cdr(data):
     """``(frame_id, (x, y, z, qx, qy, qz, qw))`` of a PoseStamped's CDR bytes.
 
@@ -105,3 +126,59 @@ def pose_stamped_from_cdr(data):
     except UnicodeDecodeError as err:
         raise DataError(f'not a plain CDR PoseStamped: frame id {err}') from None
     return frame_id, pose_of.unpack_from(data, start)
+
+
+def joint_state_from_cdr(data):
+    """``(stamp_ns, names, positions)`` of a ``sensor_msgs/JointState``'s CDR bytes (XCDR1).
+
+    After the header come ``name`` (a uint32 count, then each string as its uint32 length with
+    the closing NUL and its bytes, each length on a 4-byte boundary), then ``position`` (a
+    uint32 count, the doubles from the next 8-byte boundary of the body); ``velocity`` and
+    ``effort`` follow, unread.
+
+    Raises
+    ------
+    DataError
+        Not XCDR1 (XCDR2 frames a sequence of strings differently), or bytes that end early or
+        hold a name that is not NUL-terminated UTF-8; the general deserializer reads those.
+    """
+    data = memoryview(data)
+    header = bytes(data[:4])
+    if header not in (CDR_LE, CDR_BE):
+        raise DataError(f'not a plain XCDR1 JointState: encapsulation {header.hex()}')
+    order = '<' if header == CDR_LE else '>'
+    u32, body = _U32[order], len(CDR_LE)
+    try:
+        sec, nanosec = _STAMP[order].unpack_from(data, body)
+        offset = 8 + 4 + u32.unpack_from(data, body + 8)[0]      # past the frame id
+        names = []
+        for k in range(-1, u32.unpack_from(data, body + _aligned(offset, 4))[0]):
+            offset = _aligned(offset, 4)
+            if k < 0:       # the count itself
+                offset += 4
+                continue
+            (length,) = u32.unpack_from(data, body + offset)
+            end = body + offset + 4 + length
+            if length < 1 or end > len(data) or data[end - 1] != 0:
+                raise DataError(f'not a plain XCDR1 JointState: name {k} of {length} bytes')
+            names.append(bytes(data[body + offset + 4:end - 1]).decode())
+            offset += 4 + length
+        offset = _aligned(offset, 4)
+        (count,) = u32.unpack_from(data, body + offset)
+        positions = struct.unpack_from(f'{order}{count}d', data,
+                                       body + _aligned(offset + 4, 8))
+    except (struct.error, UnicodeDecodeError) as err:
+        raise DataError(f'not a plain XCDR1 JointState: {err}') from None
+    return sec * 1_000_000_000 + nanosec, names, positions
+
+
+def pose_stamped_to_cdr(stamp_ns, frame_id, pose7):
+    """The CDR bytes (little endian, as rclpy on x86 writes them) of a PoseStamped."""
+    frame = frame_id.encode() + b'\0'
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    head = _STAMP['<'].pack(sec, nanosec) + _U32['<'].pack(len(frame)) + frame
+    return CDR_LE + head + b'\0' * (-len(head) % 8) + _POSE['<'][1].pack(*pose7)
+
+
+def _aligned(offset, size):
+    return -(-offset // size) * size
