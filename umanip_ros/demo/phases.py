@@ -180,7 +180,8 @@ def evaluate_policies(scenario, out, models, n_trials, opts, log, pending=None):
                     real_time_factor=float(opts.eval_rtf))
         graph.start('ee_pose')
         # No relay in this graph: the policy drives alone (relay_node '').
-        graph.start('policy', model_path=next(iter(models.values())), enabled=False,
+        first = next(iter(models))   # the model the policy node starts with
+        graph.start('policy', model_path=models[first], enabled=False,
                     relay_node='', plane_z=float(scenario.height))
         _wait(lambda: w.client('set_bool', '/policy/enable').service_is_ready(),
               START_TIMEOUT_S, f'{tag} /policy/enable', graph)
@@ -195,8 +196,9 @@ def evaluate_policies(scenario, out, models, n_trials, opts, log, pending=None):
                 trained = pending[name].result()
                 log(f'{tag} {name} trained in the background in {trained:.0f} s (waited '
                     f'{time.monotonic() - t:.0f} s for it)')
-            # Disabled after every trial: the node takes the next model now.
-            w.set_parameters('policy', model_path=model)
+            if name != first:
+                # Disabled after every trial: the node takes the next model now.
+                w.set_parameters('policy', model_path=model)
             trials = []
             wall0, sim0 = time.monotonic(), w.now_s()
             for k, start in enumerate(starts):
