@@ -1,5 +1,6 @@
-"""A call in a forked child: its value or its error comes back, messages arrive in order and
-never hold the parent up, a dead child or parent is an error, torch works after the fork."""
+"""A call in a forked child: its value or its error comes back, messages arrive in order both
+ways and never hold the parent up, a dead child or parent is an error, torch works after the
+fork."""
 
 import os
 import signal
@@ -76,6 +77,40 @@ def test_messages_arrive_in_order_and_a_large_one_does_not_wait_for_the_reader()
     go.set()
     assert not blocked, 'send waited for the child to read an 8 MB message'
     assert call.result() == [(1_000_000,), 'done']
+
+
+def test_what_the_child_tells_arrives_in_order_before_its_result():
+    def work(inbox):
+        inbox.tell(np.arange(1_000_000.0))    # more than the pipe holds: waits for receive
+        inbox.tell('read')
+        return inbox.get() * 2
+    call = forked.ForkedCall(work)
+    assert call.receive().shape == (1_000_000,)
+    assert call.receive() == 'read'
+    call.send(21)
+    assert call.result() == 42
+
+
+def test_receive_raises_what_the_child_raised_before_it_told():
+    def fail(inbox):
+        raise DataError('no bags in the session')
+    call = forked.ForkedCall(fail)
+    with pytest.raises(DataError, match='no bags in the session'):
+        call.receive()
+
+
+def test_receive_after_the_child_returned_is_an_error_and_result_keeps_the_value():
+    call = forked.ForkedCall(lambda inbox: 7, name='the reader')
+    with pytest.raises(UmanipError, match='the reader: .* returned before it sent'):
+        call.receive()
+    assert call.result() == 7
+
+
+def test_result_drops_what_was_told_and_not_received():
+    def work(inbox):
+        inbox.tell('progress')
+        return 'done'
+    assert forked.ForkedCall(work).result() == 'done'
 
 
 def test_the_child_learns_that_the_parent_has_gone():

@@ -3,8 +3,10 @@
 ``ForkedCall(fn, *args)`` starts ``fn(inbox, *args)`` in a child forked from this process: the
 child sees every object the parent held at the fork (a data set) without copying or pickling
 it.  What the parent has later (a fitted resolver) it sends with :meth:`ForkedCall.send`, and
-the child takes it from its :class:`Inbox`.  :meth:`ForkedCall.result` waits for the child and
-returns what ``fn`` returned or raises what it raised; :meth:`ForkedCall.cancel` stops it.
+the child takes it from its :class:`Inbox`; what the child has for the parent before it ends
+(the data it read) it sends with :meth:`Inbox.tell`, and the parent takes it with
+:meth:`ForkedCall.receive`.  :meth:`ForkedCall.result` waits for the child and returns what
+``fn`` returned or raises what it raised; :meth:`ForkedCall.cancel` stops it.
 The child leaves through ``os._exit`` (multiprocessing's fork start), so none of the parent's
 clean-up runs twice.
 
@@ -31,6 +33,8 @@ import traceback
 from umanip_ros.core.errors import UmanipError
 
 _FORK = 'fork'
+# What the child sends back: messages (Inbox.tell), then its outcome.
+_TOLD, _RETURNED, _RAISED = 'told', 'returned', 'raised'
 
 
 def can_fork():
@@ -47,8 +51,9 @@ class Inbox:
     waits for the child to read, whatever the child is busy with.
     """
 
-    def __init__(self, connection):
+    def __init__(self, connection, parent=None):
         self._connection = connection
+        self._parent = parent
         self._messages = queue.SimpleQueue()
         threading.Thread(target=self._drain, name='inbox', daemon=True).start()
 
@@ -70,6 +75,11 @@ class Inbox:
         if not ok:
             raise UmanipError(message)
         return message
+
+    def tell(self, message):
+        """Send the parent ``message`` (it must pickle) before this call returns; the parent
+        takes it with :meth:`ForkedCall.receive`."""
+        self._parent.send((_TOLD, message))
 
 
 class ForkedCall:
@@ -103,6 +113,7 @@ class ForkedCall:
             target=_child, args=(results_end, inbox_end, parent_ends, fn, args, nice),
             name=self.name, daemon=True)
         self._process.start()
+        self._outcome = None
         results_end.close()
         inbox_end.close()
 
@@ -113,20 +124,39 @@ class ForkedCall:
         except BrokenPipeError:     # the child has ended: result() says how
             pass
 
+    def receive(self):
+        """The next message the child sent with :meth:`Inbox.tell`.  Raises what the child
+        raised if it failed first, and an error if it returned or died first."""
+        tag, value = self._next()
+        if tag == _TOLD:
+            return value
+        self._outcome = tag, value
+        if tag == _RAISED:
+            self.result()
+        raise UmanipError(f'{self.name}: the worker process returned before it sent what '
+                          'was expected of it')
+
     def result(self):
-        """Wait for the child; return what ``fn`` returned, or raise what it raised."""
+        """Wait for the child; return what ``fn`` returned, or raise what it raised.
+        Messages it sent that were not received are dropped."""
         try:
-            ok, value = self._results.recv()
-        except EOFError:
-            self._process.join()
-            raise UmanipError(f'{self.name}: the worker process ended without a result '
-                              f'(exit code {self._process.exitcode})') from None
+            tag, value = self._outcome or self._next()
+            while tag == _TOLD:
+                tag, value = self._next()
         finally:
             self._close()
         self._process.join()
-        if ok:
+        if tag == _RETURNED:
             return value
         raise value
+
+    def _next(self):
+        try:
+            return self._results.recv()
+        except (EOFError, OSError):
+            self._process.join()
+            raise UmanipError(f'{self.name}: the worker process ended without a result '
+                              f'(exit code {self._process.exitcode})') from None
 
     def cancel(self):
         """Stop the child if it still runs, and wait until it has."""
@@ -149,14 +179,14 @@ def _child(send, inbox_end, parent_ends, fn, args, nice=0):
     if torch is not None:
         torch.set_num_threads(1)
     try:
-        outcome = (True, fn(Inbox(inbox_end), *args))
+        outcome = (_RETURNED, fn(Inbox(inbox_end, send), *args))
     except BaseException as err:    # KeyboardInterrupt too: the parent decides what it means
         if not isinstance(err, (UmanipError, KeyboardInterrupt)):   # a bug: keep where it was
             err.add_note(f'in the worker process {os.getpid()}:\n{traceback.format_exc()}')
-        outcome = (False, err)
+        outcome = (_RAISED, err)
     try:
         send.send(outcome)
     except Exception as err:    # a result or an exception that does not pickle
-        send.send((False, UmanipError(f'{outcome[1]!r} (could not be sent back: {err})')))
+        send.send((_RAISED, UmanipError(f'{outcome[1]!r} (could not be sent back: {err})')))
     finally:
         send.close()
