@@ -23,7 +23,13 @@ thousand demonstrations cost seconds.
 """
 
 import numpy as np
-from scipy.spatial import cKDTree
+
+
+def _kdtree(points):
+    """scipy's ``cKDTree`` over ``points``; scipy is imported on first use, so that a process
+    that only reads a fitted resolver never imports it."""
+    from scipy.spatial import cKDTree
+    return cKDTree(points)
 
 
 def positions(episodes):
@@ -85,7 +91,7 @@ def merge_overlapping(states, labels, distance):
         while parent[lab] != lab:
             lab = parent[lab]
         return lab
-    trees = {lab: cKDTree(states[labels == lab]) for lab in found}
+    trees = {lab: _kdtree(states[labels == lab]) for lab in found}
     for i, a in enumerate(found):
         for b in found[i + 1:]:
             d, _ = trees[b].query(states[labels == a], k=1, distance_upper_bound=distance)
@@ -105,7 +111,7 @@ def region_of(states, members, candidates, radius):
     box = candidates[np.all((states[candidates] >= lo) & (states[candidates] <= hi), axis=1)]
     if len(box) == 0:
         return box
-    d, _ = cKDTree(states[members]).query(states[box], k=1, distance_upper_bound=radius)
+    d, _ = _kdtree(states[members]).query(states[box], k=1, distance_upper_bound=radius)
     return box[np.isfinite(d)]
 
 
@@ -169,13 +175,13 @@ def follower_choices(states, actions, episodes, keep, taken, radius, tol, run=5)
         for c, mine in mine_of.items():
             rest = np.concatenate([m for k, m in mine_of.items() if k != c] or
                                   [np.zeros(0, dtype=np.int64)])
-            rest_tree = cKDTree(states[rest]) if len(rest) else None
+            rest_tree = _kdtree(states[rest]) if len(rest) else None
             # The branch of choice c: where its demonstrations do not agree with the others'.
             branch = mine[~agreement(states[mine], actions[mine], rest_tree, actions[rest],
                                      radius, tol)]
             if len(branch) == 0:
                 continue
-            on = agreement(states[candidates], actions[candidates], cKDTree(states[branch]),
+            on = agreement(states[candidates], actions[candidates], _kdtree(states[branch]),
                            actions[branch], radius, tol) & \
                 ~agreement(states[candidates], actions[candidates], rest_tree, actions[rest],
                            radius, tol)
@@ -202,7 +208,7 @@ def sweep(states, actions, episodes, keep, rejected, radius, tol, far=None):
     candidates = np.flatnonzero(keep & ~backbone)
     if len(candidates) == 0:
         return candidates
-    tree = cKDTree(states[backbone]) if backbone.any() else None
+    tree = _kdtree(states[backbone]) if backbone.any() else None
     fine = agreement(states[candidates], actions[candidates], tree, actions[backbone], radius,
                      tol)
     if far and tree is not None:

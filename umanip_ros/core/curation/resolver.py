@@ -52,17 +52,18 @@ data in metres and m/s, and any positive per-axis rescaling gives the same decis
 """
 
 from dataclasses import dataclass, field
+import importlib
 
 import numpy as np
-from scipy.spatial import cKDTree
-from sklearn.cluster import DBSCAN
-from sklearn.neighbors import KernelDensity
 
 from umanip_ros.core import checks
 from umanip_ros.core.curation import decisions
 from umanip_ros.core.curation.params import DEFAULTS, PAPER_TAU, VARIANTS
-from umanip_ros.core.curation.uncertainty import AleatoricUncertainty
 from umanip_ros.core.policy.normalize import Normalizer, check_xy
+
+# scikit-learn, scipy and torch are imported where they are used: a process that only reads a
+# fitted resolver (the parent of ``curate(jobs=2)``, a report) never imports the first two, and
+# the process that resolves there never imports torch (``uncertainty``).
 
 #: ``ConflictCluster.status`` values.
 RESOLVED = 'resolved'            # a choice was kept and the other choices' samples removed
@@ -154,6 +155,13 @@ class ConflictCluster:
         }
 
 
+def import_libraries():
+    """Import what :meth:`ConflictResolver.fit` needs besides torch (scikit-learn, scipy) now
+    rather than at its first use: for a process that has time now and none later."""
+    for name in ('scipy.spatial', 'sklearn.cluster', 'sklearn.neighbors'):
+        importlib.import_module(name)
+
+
 # ----------------------------------------------------------------------------- the steps
 
 def select_uncertain(uncertainty, tau):
@@ -170,6 +178,7 @@ def mean_nn_distance(states, episodes=None):
     between-demonstration distance does not change when the same motion is recorded at 10 Hz or
     at 1 kHz.
     """
+    from scipy.spatial import cKDTree
     states = np.asarray(states, dtype=np.float64)
     if len(states) < 2:
         return 0.0
@@ -204,6 +213,7 @@ def cluster_uncertain(states, uncertain, radius, min_samples=3):
     labels = np.full(len(states), -1, dtype=np.int64)
     idx = np.flatnonzero(uncertain)
     if len(idx) >= min_samples and radius > 0:
+        from sklearn.cluster import DBSCAN
         labels[idx] = DBSCAN(eps=radius, min_samples=min_samples).fit(states[idx]).labels_
     return labels
 
@@ -229,6 +239,7 @@ def find_action_choices(actions, bandwidth, min_samples=3, max_seeds=400, max_su
         if not any(np.linalg.norm(p - q) < bandwidth for q in modes):
             modes.append(p)
     modes = np.array(modes)
+    from sklearn.neighbors import KernelDensity
     kde = KernelDensity(kernel='gaussian', bandwidth=bandwidth).fit(support)
     density = np.exp(kde.score_samples(modes))
     order = np.argsort(-density, kind='stable')
@@ -321,6 +332,11 @@ class ConflictResolver:
         ``progress(label, step, steps, loss, eta_s)`` during training.
     log : callable, optional
         ``log(line)``: one line per cluster and per pass.
+    uncertainty : callable, optional
+        Makes the estimator of each pass, called as ``AleatoricUncertainty`` is (the default,
+        which trains in this process); what it makes has ``fit(states, actions, init)``,
+        ``uncertainty(states)`` and ``network_``.  ``curate(jobs=2)`` gives one that trains
+        in another process (:mod:`.parallel`).
 
     Attributes
     ----------
@@ -355,7 +371,8 @@ class ConflictResolver:
                  rejoin_tol=None,
                  hidden=(64, 64), uncertainty_steps=DEFAULTS.uncertainty_steps, batch_size=256,
                  lr=0.02, refine_steps=None, warm_start=False, warm_steps=None,
-                 random_state=DEFAULTS.random_state, progress=None, log=None):
+                 random_state=DEFAULTS.random_state, progress=None, log=None,
+                 uncertainty=None):
         self.tau = tau
         self.m = m
         self.r = r
@@ -377,6 +394,7 @@ class ConflictResolver:
         self.random_state = random_state
         self.progress = progress
         self.log = log
+        self.uncertainty = uncertainty
 
     @classmethod
     def from_params(cls, params, **kwargs):
@@ -452,12 +470,15 @@ class ConflictResolver:
             previous = None
         if previous is not None:
             refine = self.warm_steps or max(steps // 6, 1)
+        make = self.uncertainty
+        if make is None:
+            from umanip_ros.core.curation.uncertainty import AleatoricUncertainty as make
         first_u = None
         for p in range(1 if paper else self.max_passes):
             idx = np.flatnonzero(keep)
             if len(idx) < self.min_samples:
                 break
-            estimator = AleatoricUncertainty(
+            estimator = make(
                 self.hidden, refine if previous is not None else steps,
                 refine if previous is not None else steps, self.batch_size, self.lr,
                 smoothing=0.0 if paper else self.smoothing * radius,

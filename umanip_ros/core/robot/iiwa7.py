@@ -7,13 +7,14 @@ axes A1..A7 = z, y, z, -y, z, y, z, base to A2 0.340 m, A2 to A4 0.400 m, A4 to 
 Poses are those of ``lbr_link_ee`` in ``lbr_link_0``; quaternions are (x, y, z, w).  Functions
 accept a batch of configurations (leading axes) wherever that costs nothing extra.  The paper's
 task keeps the tool pointing down at a horizontal plane, hence :data:`TOOL_DOWN` and
-:func:`inverse_kinematics_plane`.
+:func:`inverse_kinematics_plane`.  scipy is imported by the few functions that need it (a batch of
+rotations, a rotation near pi): the parent process of ``umanip curate`` imports this module and
+never needs scipy, half a second of its start.
 """
 
 import math
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from umanip_ros.core.data.schema import (
     BagSource, COMMAND_TOPIC, JOINT_STATE_TOPIC, POSE_TOPIC, TOOL_DOWN_QUAT)
@@ -59,9 +60,6 @@ _ORIGINS = tuple(tuple(float(v) for v in o) for o in JOINT_ORIGINS)
 # lbr_link_ee (the flange) in lbr_link_7.
 EE_OFFSET = np.array([0.0, 0.0, 0.035])
 _EE_OFFSET_Z = float(EE_OFFSET[2])
-
-# The tool pointing down (``schema.TOOL_DOWN_QUAT``) as a rotation matrix, diag(-1, 1, -1).
-TOOL_DOWN = Rotation.from_quat(TOOL_DOWN_QUAT).as_matrix()
 
 # An elbow-up, tool-down posture above the middle of the working plane (x ~ 0.55 m, z ~ 0.30 m):
 # the seed of the inverse kinematics and the posture the redundancy resolution pulls towards, far
@@ -195,6 +193,7 @@ def forward_kinematics(q, tool_offset=None):
         position = position + rotation @ np.asarray(tool_offset, dtype=np.float64)
     if rotation.ndim == 2:
         return position, matrix_to_quaternion(rotation)
+    from scipy.spatial.transform import Rotation
     quat = Rotation.from_matrix(rotation.reshape(-1, 3, 3)).as_quat(canonical=True)
     return position, quat.reshape(rotation.shape[:-2] + (4,))
 
@@ -279,6 +278,10 @@ def quaternion_rows(quat):
             [2.0 * (x * z - y * w), 2.0 * (y * z + x * w), 1.0 - 2.0 * (x * x + y * y)]]
 
 
+# The tool pointing down (``schema.TOOL_DOWN_QUAT``) as a rotation matrix, diag(-1, 1, -1).
+TOOL_DOWN = quaternion_to_matrix(TOOL_DOWN_QUAT)
+
+
 def orientation_error_rows(rotation, target):
     """:func:`orientation_error` of one rotation and target given as row lists (3 x 3 floats),
     as a tuple of three floats."""
@@ -325,6 +328,7 @@ def orientation_error(rotation, target):
     result = vee * scale[..., None]
     near_pi = cos < NEAR_PI_COS
     if np.any(near_pi):
+        from scipy.spatial.transform import Rotation
         flat = Rotation.from_matrix(relative[near_pi].reshape(-1, 3, 3)).as_rotvec()
         result[near_pi] = flat
     return result
@@ -340,6 +344,7 @@ def _log_rows(relative):
     vee = (0.5 * (h - f), 0.5 * (c - g), 0.5 * (d - b))
     cos = min(1.0, max(-1.0, (a + e + i - 1.0) / 2.0))
     if cos < NEAR_PI_COS:
+        from scipy.spatial.transform import Rotation
         return tuple(Rotation.from_matrix(np.array(relative)).as_rotvec().tolist())
     angle = math.acos(cos)
     sin = math.sin(angle)
