@@ -9,8 +9,8 @@ KDE, removal (all passes of the default variant) and retraining the BC policy on
 Further rows: the whole ``umanip curate`` command on 10 demonstrations from bags on disk, as a
 user runs it (a new process: start-up, imports, reading, curating, writing the curated bags,
 both policies, plots, report), by wall clock and CPU time (its forked processes included: the
-one that reads the bags during the imports, the one beside the curation), the median of three
-runs; the same with ``--jobs 1`` (everything in one process) and
+worker that reads, resolves and draws, the one that trains the comparison policy), the median
+of three runs; the same with ``--jobs 1`` (everything in one process) and
 with ``--no-plots --no-raw-policy``; one more demonstration added to a curated session
 with ``warm_start`` (what the live feedback of the coach pays per demonstration); and the
 inference time of one policy step.  Last, how fast the machine was (``scripts/machine.py``: a

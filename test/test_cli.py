@@ -126,17 +126,29 @@ def test_the_executable_exits_with_the_status_after_the_exit_handlers(
     assert marker.read_text() == 'ran'
 
 
-def test_the_executable_reads_the_bags_beside_its_imports(session, tmp_path):
-    """``umanip curate`` (two jobs) reads the bags in a forked child while it imports torch;
-    the outputs are those of reading them itself (``--jobs 1``)."""
+HEAVY = ('torch', 'sklearn', 'scipy', 'matplotlib')
+
+
+def test_the_executable_splits_its_imports_over_two_processes(session, tmp_path):
+    """``umanip curate`` (two jobs): the worker that reads and resolves never imports torch,
+    and this process, which trains the networks, never imports scikit-learn, scipy or
+    matplotlib; the outputs are those of one process (``--jobs 1``)."""
     runs = {}
     for jobs in ('2', '1'):
         out = tmp_path / f'jobs_{jobs}'
         code = ('import sys\n'
                 'from umanip_ros import cli\n'
-                f'sys.argv = ["umanip", "curate", {str(session)!r}, "--out", {str(out)!r}, '
-                f'"--jobs", {jobs!r}, "--no-plots", "--no-raw-policy"]\n'
-                'cli.run()\n')
+                'from umanip_ros.core.curation import parallel\n'
+                'work = parallel._work\n'
+                'def spy(*args):\n'
+                '    try:\n'
+                '        return work(*args)\n'
+                '    finally:\n'
+                f'        print("worker:", [m for m in {HEAVY!r} if m in sys.modules])\n'
+                'parallel._work = spy\n'
+                f'cli.main(["curate", {str(session)!r}, "--out", {str(out)!r}, '
+                f'"--jobs", {jobs!r}, "--no-raw-policy"])\n'
+                f'print("parent:", [m for m in {HEAVY!r} if m in sys.modules])\n')
         done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                               timeout=300)
         assert done.returncode == 0, done.stderr
@@ -145,5 +157,9 @@ def test_the_executable_reads_the_bags_beside_its_imports(session, tmp_path):
         for key in ('durations', 'outputs', 'jobs'):
             report.pop(key)
         runs[jobs] = done.stdout, report, (out / 'keep_mask.csv').read_text()
-    assert 'beside the imports' in runs['2'][0] and 'beside the imports' not in runs['1'][0]
+    two, one = runs['2'][0], runs['1'][0]
+    assert "worker: ['sklearn', 'scipy', 'matplotlib']" in two
+    assert "parent: ['torch']" in two
+    assert 'worker:' not in one and "parent: ['torch', 'sklearn', 'scipy', 'matplotlib']" in one
+    assert '(in a second process)' in two and '(in a second process)' not in one
     assert runs['2'][1:] == runs['1'][1:]

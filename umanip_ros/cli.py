@@ -71,32 +71,17 @@ def _source(args):
 
 def cmd_curate(args):
     params, source = _params(args).validate(), _source(args)
-    # With two jobs the bags are read in a forked child while this process imports torch and
-    # scikit-learn (most of a second of the job's critical path on a 2-core machine).
-    reading = _read_beside_the_imports(args.inputs, params, source) if args.jobs > 1 else None
+    # Light to import: torch and scikit-learn are imported by ``curate``, with two jobs in two
+    # processes side by side (``core.curation.parallel``).
     from umanip_ros.core.curation.pipeline import curate
     summary = curate(args.inputs, args.out, params, progress=ProgressPrinter(), log=log,
                      source=source, train_raw=not args.no_raw_policy, plots=not args.no_plots,
-                     jobs=args.jobs, inputs=None if reading is None else reading.result())
+                     jobs=args.jobs)
     c = summary['counts']
     log(f'{c["resolved"]} conflict(s) resolved, {c["unresolved"]} unresolved; removed '
         f'{c["removed"]} of {c["samples"]} samples in {summary["durations"]["total_s"]:.1f} s')
     log(f'report: {Path(args.out) / "report.json"}')
     return 0
-
-
-def _read_beside_the_imports(paths, params, source):
-    """The :class:`~umanip_ros.core.forked.ForkedCall` that reads the bags, or None where no
-    fork is safe (then ``curate`` reads them itself)."""
-    from umanip_ros.core import forked
-    if not forked.can_fork():
-        return None
-    return forked.ForkedCall(_read_session, paths, params, source, name='reading the bags')
-
-
-def _read_session(_inbox, paths, params, source):
-    from umanip_ros.core.data import bag_reader
-    return bag_reader.read_session(paths, params.state_names, params.action_names, source)
 
 
 def cmd_export(args):
@@ -212,8 +197,8 @@ def build_parser():
                    help='do not train the comparison policy on all the data')
     p.add_argument('--no-plots', action='store_true', help='draw no figures')
     p.add_argument('--jobs', type=int, choices=(1, 2), default=2,
-                   help='2: train the comparison policy and draw the figures in a second '
-                        'process, beside the curation (default); 1: all in this one')
+                   help='2: read, resolve and draw the figures in a second process while '
+                        'this one trains the networks (default); 1: all in this one')
     curation_options(p)
     topic_options(p)
     p.set_defaults(func=cmd_curate)

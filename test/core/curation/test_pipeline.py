@@ -84,12 +84,39 @@ def _curate_in_a_fresh_interpreter(session, out, options):
     return json.loads((out / 'report.json').read_text()), run.stdout
 
 
+def test_two_processes_refuse_a_full_folder_and_leave_no_process_behind(session, tmp_path):
+    full = tmp_path / 'full'
+    full.mkdir()
+    (full / 'x').write_text('x')
+    code = ('import multiprocessing\n'
+            'from umanip_ros.core.curation.params import CurationParams\n'
+            'from umanip_ros.core.curation.pipeline import curate\n'
+            'try:\n'
+            f'    curate([{str(session)!r}], {str(full)!r}, CurationParams(), jobs=2)\n'
+            'except Exception as err:\n'
+            '    print(type(err).__name__, err)\n'
+            'print("left:", multiprocessing.active_children())\n')
+    run = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert 'ConfigError' in run.stdout and 'not empty' in run.stdout
+    assert 'left: []' in run.stdout
+    assert [p.name for p in full.iterdir()] == ['x']
+
+
 def test_two_processes_give_the_outputs_of_one(session, tmp_path):
-    """``jobs=2`` (the comparison policy and the figures in a forked child) writes what
-    ``jobs=1`` writes."""
-    one = curate([session], tmp_path / 'one', CurationParams(**SMALL), jobs=1)
+    """``jobs=2`` (reading, resolving and the figures in a forked worker, the comparison policy
+    in a third process) writes what ``jobs=1`` writes."""
+    lines = []
+    one = curate([session], tmp_path / 'one', CurationParams(**SMALL), jobs=1,
+                 log=lines.append)
     two, stdout = _curate_in_a_fresh_interpreter(session, tmp_path / 'two', 'log=print')
     assert 'second process' in stdout
+    # The worker's lines (clusters, passes) reach the log of this process, in order.
+    told = [line for line in lines if line.startswith(('cluster', 'pass', 'tau'))]
+    assert len(told) >= 3
+    assert [line for line in stdout.splitlines() if line.startswith(('cluster', 'pass', 'tau'))
+            ] == told
     assert (one['jobs'], two['jobs']) == (1, 2)
     assert set(one['durations']) == set(two['durations'])
     for summary in (one, two):

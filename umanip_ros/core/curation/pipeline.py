@@ -12,7 +12,6 @@ It reads its inputs and never writes next to them; everything goes under ``out_d
       *.png               uncertainty, clusters, action densities, vector fields
 """
 
-import copy
 import time
 from pathlib import Path
 
@@ -20,15 +19,14 @@ from umanip_ros.core.curation import report
 from umanip_ros.core.curation.params import CurationParams
 from umanip_ros.core.curation.resolver import ConflictResolver
 from umanip_ros.core.data import bag_reader, bag_writer, keep_mask
-from umanip_ros.core.errors import UmanipError
 from umanip_ros.core.files import prepare_output, refuse_outside, write_json
 from umanip_ros.core.forked import ForkedCall, can_fork
-from umanip_ros.core.policy import BCPolicy, load_policy
+from umanip_ros.core.policy import BCPolicy
 from umanip_ros.core.robot import iiwa7
 
 
 def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True, scenario=None,
-           source=None, root=None, plots=True, jobs=1, inputs=None):
+           source=None, root=None, plots=True, jobs=1):
     """Run the whole pipeline and return a summary dict (also saved in ``report.json``).
 
     Parameters
@@ -54,73 +52,76 @@ def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True,
     plots : bool
         Draw the figures (a second or two of the job, most of it matplotlib's start-up).
     jobs : int
-        2: train the comparison policy and draw the figures in a forked child process while
-        this one curates (:mod:`umanip_ros.core.forked`), on the machine's second core.  The
-        outputs are the same as with 1.  Only where :func:`forked.can_fork` allows it: a
-        process of one thread (the ``umanip`` command line, not a node) on two cores or more;
-        elsewhere the job runs in this process and logs why.
-    inputs : tuple, optional
-        What :func:`bag_reader.read_session` returned for ``paths`` with these ``params``'
-        state and action names, ``source`` and ``root``, read before this call (the command
-        line reads them in a second process while it imports this module); None: read here.
+        2: read, resolve and draw in a forked worker process while this one imports torch and
+        trains the networks (:mod:`.parallel`), the comparison policy in a third; the outputs
+        are the same as with 1.  Only where :func:`forked.can_fork` allows it: a process of
+        one thread (the ``umanip`` command line, not a node) on two cores or more; elsewhere
+        the job runs in this process and logs why.
     """
     params = (params or CurationParams()).validate()
     source = source or iiwa7.bag_source()
     log = log or (lambda line: None)
     durations = {}
     t_all = time.monotonic()
-
     paths = [paths] if isinstance(paths, (str, Path)) else list(paths)
-    where = ' (in a second process, beside the imports)' if inputs is not None else ''
-    if inputs is None:
-        inputs = bag_reader.read_session(paths, params.state_names, params.action_names,
-                                         source, root)
-    bags, dataset, durations['read_s'] = inputs
-    log(f'read {len(dataset)} samples in {dataset.n_episodes} demonstrations from '
-        f'{len(bags)} bag(s){where}')
-    if root is not None:
-        refuse_outside(root, out_dir)
-    out = prepare_output(out_dir, [*paths, *bags])
-
-    side_job = None
-    if jobs > 1 and (train_raw or plots) and _may_fork(log):
-        side_job = ForkedCall(_side_job, params, dataset, out, progress, train_raw, plots,
-                              scenario, name='comparison policy and figures')
+    worker = raw_job = None
     try:
+        if jobs > 1 and _may_fork(log):
+            from umanip_ros.core.curation import parallel
+            worker = parallel.Worker(paths, params, source, root, scenario, plots, log, progress)
+            bags, dataset, durations['read_s'] = worker.read()
+        else:
+            bags, dataset, durations['read_s'] = bag_reader.read_session(
+                paths, params.state_names, params.action_names, source, root)
+        log(f'read {len(dataset)} samples in {dataset.n_episodes} demonstrations from '
+            f'{len(bags)} bag(s)' + (' (in a second process)' if worker else ''))
+        if root is not None:
+            refuse_outside(root, out_dir)
+        out = prepare_output(out_dir, [*paths, *bags])
+        saved = {'curated': out / 'policy'}
+        if train_raw:
+            saved['raw'] = out / 'policy_raw'
+        if worker is not None and train_raw:
+            raw_job = ForkedCall(_raw_job, params, dataset, saved['raw'], progress,
+                                 name='comparison policy')
+
         t = time.monotonic()
-        resolver = ConflictResolver.from_params(params, progress=progress, log=log).fit(
-            dataset.states, dataset.actions, dataset.episodes)
-        durations['resolve_s'] = time.monotonic() - t
+        if worker is not None:
+            resolver, durations['resolve_s'] = worker.resolve(out)
+        else:
+            resolver = ConflictResolver.from_params(params, progress=progress, log=log).fit(
+                dataset.states, dataset.actions, dataset.episodes)
+            durations['resolve_s'] = time.monotonic() - t
         keep = resolver.keep_
         log(f'tau {resolver.tau_:.3g} (noise floor {resolver.noise_floor_:.3g}); '
             f'{len(resolver.resolved_)} conflict(s) resolved; removed {int((~keep).sum())} '
             f'of {len(keep)} samples')
         for cluster in resolver.unresolved_:
             log(f'WARNING: {cluster.summary()}')
-        if side_job is not None and plots:
-            side_job.send(_results_of(resolver))
 
         policies = {}
         policies['curated'], durations['train_policy_s'] = _fit_policy(
-            params, dataset, keep, out / 'policy', progress, 'policy (curated)')
-        if side_job is None and train_raw:
+            params, dataset, keep, saved['curated'], progress, 'policy (curated)')
+        if raw_job is not None:
+            durations['train_raw_policy_s'] = raw_job.result()
+        elif train_raw:
             policies['raw'], durations['train_raw_policy_s'] = _fit_policy(
-                params, dataset, None, out / 'policy_raw', progress, 'policy (raw)')
-        elif side_job is not None and plots:
-            side_job.send(SAVED)
+                params, dataset, None, saved['raw'], progress, 'policy (raw)')
+        if worker is not None and plots:
+            worker.policies_saved(saved)
 
         t = time.monotonic()
         curated_bags = bag_writer.write_curated(dataset, keep, out / 'bags',
                                                 source.command_topic, root)
         durations['write_bags_s'] = time.monotonic() - t
-        outputs = {'bags': [str(p) for p in curated_bags], 'policy': str(out / 'policy'),
+        outputs = {'bags': [str(p) for p in curated_bags], 'policy': str(saved['curated']),
                    'keep_mask': str(keep_mask.write_keep_mask(out / keep_mask.KEEP_MASK,
                                                               dataset, keep)),
                    'plots': []}
         if train_raw:
-            outputs['policy_raw'] = str(out / 'policy_raw')
-        if side_job is not None:
-            outputs['plots'], side_durations = side_job.result()
+            outputs['policy_raw'] = str(saved['raw'])
+        if worker is not None:
+            outputs['plots'], side_durations = worker.figures()
             durations.update(side_durations)
         elif plots:
             t = time.monotonic()
@@ -128,19 +129,21 @@ def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True,
             outputs['plots'] = [str(p) for p in plot_all(out, dataset, resolver, policies,
                                                          scenario=scenario)]
             durations['plots_s'] = time.monotonic() - t
-        beside = [what for what, asked in (('the raw one', train_raw), ('the figures', plots))
-                  if asked and side_job is not None]
-        log('trained the policy on the curated data'
-            + (' and on the raw data' if train_raw else '')
-            + (f' ({" and ".join(beside)} in a second process)' if beside else ''))
+        if worker is not None:
+            log('trained the policies here, resolved and drew the figures in a second process'
+                + (', trained the raw one in a third' if train_raw else ''))
+        else:
+            log('trained the policy on the curated data'
+                + (' and on the raw data' if train_raw else ''))
     finally:
-        if side_job is not None:
-            side_job.cancel()
+        for job in (raw_job, worker):
+            if job is not None:
+                job.cancel()
     durations['total_s'] = time.monotonic() - t_all
     summary = report.build_report([str(b) for b in bags], params, dataset, resolver,
                                   outputs, durations)
     summary['source'] = source.topics()
-    summary['jobs'] = 1 if side_job is None else 2
+    summary['jobs'] = 1 if worker is None else 2
     outputs['report'] = str(write_json(out / 'report.json', summary))
     return summary
 
@@ -166,46 +169,10 @@ def _may_fork(log):
     return False
 
 
-#: What the parent sends the side job once the curated policy is saved.
-SAVED = 'policy saved'
-
-
-def _results_of(resolver):
-    """A copy of a fitted resolver that pickles quickly: what the figures read, without its
-    callbacks and networks."""
-    results = copy.copy(resolver)
-    results.progress = results.log = results.network_ = None
-    return results
-
-
-def _side_job(inbox, params, dataset, out, progress, train_raw, plots, scenario):
-    """The second process of ``curate(jobs=2)``: the comparison policy, then matplotlib's
-    start-up while the parent curates, the figures of the curation once the parent sends its
-    results, and the vector fields once it has saved the curated policy."""
-    durations = {}
-    if train_raw:
-        _, durations['train_raw_policy_s'] = _fit_policy(
-            params, dataset, None, out / 'policy_raw', progress, 'policy (raw)')
-    if not plots:
-        return [], durations
-    t = time.monotonic()
-    from umanip_ros.core.curation import plots as figures
-    figures.pyplot()
-    busy = time.monotonic() - t
-    resolver = inbox.get()
-    t = time.monotonic()
-    paths = figures.plot_curation(out, dataset, resolver, scenario)
-    busy += time.monotonic() - t
-    if inbox.get() != SAVED:
-        raise UmanipError('the curation sent the figures something they did not expect')
-    t = time.monotonic()
-    policies = {'curated': load_policy(out / 'policy')}
-    if train_raw:
-        policies['raw'] = load_policy(out / 'policy_raw')
-    paths.append(figures.plot_vector_fields(out / figures.VECTOR_FIELD, dataset, policies,
-                                            resolver.keep_, scenario))
-    durations['plots_s'] = busy + time.monotonic() - t
-    return [str(p) for p in paths], durations
+def _raw_job(_inbox, params, dataset, path, progress):
+    """The comparison policy in a child forked from the parent of ``curate(jobs=2)``: the
+    seconds it took."""
+    return _fit_policy(params, dataset, None, path, progress, 'policy (raw)')[1]
 
 
 def _label(progress, label):
