@@ -9,7 +9,8 @@ process.  With two jobs they are imported side by side:
   figures, importing matplotlib while it waits for the networks;
 - **this process** imports torch meanwhile and trains every network: the uncertainty of each
   pass, which the resolver asks for through :class:`RemoteUncertainty`, and the curated policy;
-  the comparison policy trains in a child forked from it (:func:`pipeline.curate`).
+  the comparison policy trains in a third process, forked from this one once the data are read
+  (:func:`.pipeline.curate`).
 
 Each network trains from the same arrays and seeds as in one process, so the outputs are those
 of ``jobs=1`` (a test compares them).  The worker never imports torch, and this process never

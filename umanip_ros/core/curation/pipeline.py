@@ -24,6 +24,11 @@ from umanip_ros.core.forked import ForkedCall, can_fork
 from umanip_ros.core.policy import BCPolicy
 from umanip_ros.core.robot import iiwa7
 
+#: How much lower the priority of ``curate(jobs=2)``'s comparison policy is (``os.nice``): on
+#: two cores the job ended sooner so than at the same priority, or with the policy trained
+#: here after the curated one.
+RAW_NICE = 10
+
 
 def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True, scenario=None,
            source=None, root=None, plots=True, jobs=1):
@@ -53,10 +58,11 @@ def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True,
         Draw the figures (a second or two of the job, most of it matplotlib's start-up).
     jobs : int
         2: read, resolve and draw in a forked worker process while this one imports torch and
-        trains the networks (:mod:`.parallel`), the comparison policy in a third; the outputs
-        are the same as with 1.  Only where :func:`forked.can_fork` allows it: a process of
-        one thread (the ``umanip`` command line, not a node) on two cores or more; elsewhere
-        the job runs in this process and logs why.
+        trains the networks (:mod:`.parallel`), and the comparison policy in a third; the
+        outputs are the same as with 1.  Only
+        where :func:`forked.can_fork` allows it: a process of one thread (the ``umanip``
+        command line, not a node) on two cores or more; elsewhere the job runs in this process
+        and logs why.
     """
     params = (params or CurationParams()).validate()
     source = source or iiwa7.bag_source()
@@ -81,10 +87,12 @@ def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True,
         saved = {'curated': out / 'policy'}
         if train_raw:
             saved['raw'] = out / 'policy_raw'
-        if worker is not None and train_raw:
-            raw_job = ForkedCall(_raw_job, params, dataset, saved['raw'], progress,
-                                 name='comparison policy')
 
+        if worker is not None and train_raw:
+            # On the second core while the worker waits for the networks; at a lower
+            # priority, since the networks the worker waits for are the critical path.
+            raw_job = ForkedCall(_raw_job, params, dataset, saved['raw'], progress,
+                                 name='comparison policy', nice=RAW_NICE)
         t = time.monotonic()
         if worker is not None:
             resolver, durations['resolve_s'] = worker.resolve(out)
@@ -129,12 +137,10 @@ def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True,
             outputs['plots'] = [str(p) for p in plot_all(out, dataset, resolver, policies,
                                                          scenario=scenario)]
             durations['plots_s'] = time.monotonic() - t
-        if worker is not None:
-            log('trained the policies here, resolved and drew the figures in a second process'
-                + (', trained the raw one in a third' if train_raw else ''))
-        else:
-            log('trained the policy on the curated data'
-                + (' and on the raw data' if train_raw else ''))
+        log('trained the policy on the curated data'
+            + (' and on the raw data' if train_raw else '')
+            + (' (resolved and drew the figures in a second process)' if worker else '')
+            + (', the raw one in a third' if raw_job else ''))
     finally:
         for job in (raw_job, worker):
             if job is not None:
@@ -170,8 +176,7 @@ def _may_fork(log):
 
 
 def _raw_job(_inbox, params, dataset, path, progress):
-    """The comparison policy in a child forked from the parent of ``curate(jobs=2)``: the
-    seconds it took."""
+    """The comparison policy in a child of ``curate(jobs=2)``: the seconds it took."""
     return _fit_policy(params, dataset, None, path, progress, 'policy (raw)')[1]
 
 
