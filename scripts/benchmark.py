@@ -49,7 +49,9 @@ def synthetic(n, seed=0):
 def run_size(n, variant):
     from umanip_ros.core.policy import BCPolicy
     from umanip_ros.core.curation.resolver import ConflictResolver
+    from umanip_ros.core.curation.resolver import import_libraries
     s, a, e = synthetic(n)
+    import_libraries()      # what the curator node does at its start
     t0, c0 = time.perf_counter(), time.process_time()
     res = ConflictResolver(variant=variant).fit(s, a, e)
     t1 = time.perf_counter()
@@ -97,8 +99,9 @@ def run_pipeline(*options, repeats=3):
 
 
 def run_warm():
-    from umanip_ros.core.curation.resolver import ConflictResolver
+    from umanip_ros.core.curation.resolver import ConflictResolver, import_libraries
     s, a, e = synthetic(10000)
+    import_libraries()
     last = e.max()
     resolver = ConflictResolver(warm_start=True)
     t0 = time.perf_counter()

@@ -27,6 +27,7 @@ from std_srvs.srv import Trigger
 from umanip_ros.core.curation import report
 from umanip_ros.core.curation.params import CurationParams, DEFAULTS, DESCRIPTIONS
 from umanip_ros.core.curation.pipeline import curate
+from umanip_ros.core.curation.resolver import import_libraries
 from umanip_ros.core.data.schema import SOURCE_TOPICS
 from umanip_ros.core.errors import ConfigError, UmanipError
 from umanip_ros.core.files import inside_root, new_folder
@@ -59,6 +60,7 @@ class Curator(Node):
             raise ConfigError(f"parameter 'data_root': {self.data_root} is not a folder")
         self._params()  # bad hyperparameters stop the node at start
         self._curate = curate
+        import_libraries()  # now, not in the first call
         self._lock = threading.Lock()
         self._job = None
         self.progress = ProgressTopic(self)

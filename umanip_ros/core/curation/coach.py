@@ -38,7 +38,7 @@ from umanip_ros.core import checks
 from umanip_ros.core.curation import plots
 from umanip_ros.core.curation.feedback import build_feedback, Feedback, POSITION
 from umanip_ros.core.curation.params import CurationParams
-from umanip_ros.core.curation.resolver import ConflictResolver
+from umanip_ros.core.curation.resolver import ConflictResolver, import_libraries
 from umanip_ros.core.data.dataset import Dataset
 from umanip_ros.core.data.watch import SessionWatcher
 from umanip_ros.core.errors import ConfigError, UmanipError
@@ -111,6 +111,7 @@ class Coach:
         self.resolver = None
         self.updates = 0
         self.last = None     # (Feedback, dataset, resolver) of the latest update
+        import_libraries()   # now, not in the first demonstration's feedback
 
     def columns(self):
         """The pose fields read from each bag: the state's, then x, y, z for the markers."""

@@ -151,7 +151,7 @@ def _work(inbox, paths, params, source, root, scenario, plots):
     dataset = inputs[1]
     # All of this while the parent imports torch: telling it what was read waits for it to
     # take it (the pipe holds less than a data set).
-    resolving.import_libraries()
+    resolving.import_libraries(networks=False)
     pyplot = None
     if plots:
         from umanip_ros.core.curation import plots as figures

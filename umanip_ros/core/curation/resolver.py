@@ -155,10 +155,15 @@ class ConflictCluster:
         }
 
 
-def import_libraries():
-    """Import what :meth:`ConflictResolver.fit` needs besides torch (scikit-learn, scipy) now
-    rather than at its first use: for a process that has time now and none later."""
-    for name in ('scipy.spatial', 'sklearn.cluster', 'sklearn.neighbors'):
+def import_libraries(networks=True):
+    """Import what :meth:`ConflictResolver.fit` needs now rather than at its first use:
+    scikit-learn and scipy, and with ``networks`` the uncertainty's torch.  For a process that
+    fits later and should not keep anyone waiting then (a node's first job), or that has time
+    now (the worker of ``curate(jobs=2)``, which leaves the networks to its parent)."""
+    names = ['scipy.spatial', 'sklearn.cluster', 'sklearn.neighbors']
+    if networks:
+        names.append('umanip_ros.core.curation.uncertainty')
+    for name in names:
         importlib.import_module(name)
 
 
