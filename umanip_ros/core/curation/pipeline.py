@@ -139,8 +139,8 @@ def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True,
             durations['plots_s'] = time.monotonic() - t
         log('trained the policy on the curated data'
             + (' and on the raw data' if train_raw else '')
-            + (' (resolved and drew the figures in a second process)' if worker else '')
-            + (', the raw one in a third' if raw_job else ''))
+            + (' (the raw one in a third process)' if raw_job else '')
+            + ('; resolved and drew the figures in a second process' if worker else ''))
     finally:
         for job in (raw_job, worker):
             if job is not None:
