@@ -1,8 +1,8 @@
 """``curate(jobs=2)``: the curation on two cores, split by the libraries each half imports.
 
-On a two-core machine the imports are most of the job's critical path: torch (about 1.5 s on
-the development machine) and scikit-learn with scipy (about 1 s), one after the other in one
-process.  With two jobs they are imported side by side:
+On a two-core machine the imports are most of the job's critical path: torch, and
+scikit-learn with scipy, each a second or two, one after the other in one process.  With two
+jobs they are imported side by side:
 
 - the **worker** (:class:`Worker`, forked before this process imports torch) reads the bags,
   imports scikit-learn and scipy, runs the :class:`~.resolver.ConflictResolver` and draws the

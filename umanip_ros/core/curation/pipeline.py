@@ -59,10 +59,9 @@ def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True,
     jobs : int
         2: read, resolve and draw in a forked worker process while this one imports torch and
         trains the networks (:mod:`.parallel`), and the comparison policy in a third; the
-        outputs are the same as with 1.  Only
-        where :func:`forked.can_fork` allows it: a process of one thread (the ``umanip``
-        command line, not a node) on two cores or more; elsewhere the job runs in this process
-        and logs why.
+        outputs are the same as with 1.  Only where :func:`forked.can_fork` allows it: a
+        process of one thread (the ``umanip`` command line, not a node) on two cores or more;
+        elsewhere the job runs in this process and logs why.
     """
     params = (params or CurationParams()).validate()
     source = source or iiwa7.bag_source()
@@ -93,10 +92,10 @@ def curate(paths, out_dir, params=None, progress=None, log=None, train_raw=True,
             # priority, since the networks the worker waits for are the critical path.
             raw_job = ForkedCall(_raw_job, params, dataset, saved['raw'], progress,
                                  name='comparison policy', nice=RAW_NICE)
-        t = time.monotonic()
         if worker is not None:
             resolver, durations['resolve_s'] = worker.resolve(out)
         else:
+            t = time.monotonic()
             resolver = ConflictResolver.from_params(params, progress=progress, log=log).fit(
                 dataset.states, dataset.actions, dataset.episodes)
             durations['resolve_s'] = time.monotonic() - t
