@@ -34,7 +34,7 @@ $(STAMP): $(BIN)/python $(SETUP_INPUTS)
 	@touch $@
 
 test: setup
-	$(BIN)/python -m pytest -q test --reruns 2
+	$(BIN)/python -m pytest -q -rfER test --reruns 2
 
 demo: setup
 	$(BIN)/umanip demo

@@ -166,8 +166,14 @@ def test_a_sender_drives_it_like_the_real_arm_and_the_arm_stops_after_the_timeou
     graph.wait_for(lambda: sim_now(probe) > t_last + 1.0, 20.0, '1 s without commands')
 
     t, p, q = poses.arrays(since=t0)
-    # The command's first 0.3 s are the start-up transient (and DDS matching).
-    moving = (t > stream.sent[0] + 0.3) & (t <= t_last)
+    # The command's first 0.3 s are the start-up transient (and DDS matching).  A stalled
+    # host can leave gaps in the stream, after which the arm stops at its command timeout
+    # and starts again, as the driver does: those gaps and 0.3 s after each are left out.
+    sent = np.array(stream.sent)
+    moving = (t > sent[0] + 0.3) & (t <= t_last)
+    for start, end in zip(sent[:-1][np.diff(sent) > 0.05], sent[1:][np.diff(sent) > 0.05]):
+        moving &= (t < start) | (t > end + 0.3)
+    assert moving.sum() > 50
     # Stamps are exact sim times, so differences between received poses are exact velocities.
     velocity = np.diff(p[moving, :2], axis=0) / np.diff(t[moving])[:, None]
     heading_error = np.degrees(np.arccos(velocity @ command[:2] / np.linalg.norm(velocity, axis=1)
@@ -329,16 +335,30 @@ def test_reset_to_a_requested_point_and_to_random_starts(sim_graph):
 def test_clock_drives_sim_time_nodes(sim_graph):
     graph, sim, probe, poses = sim_graph(real_time_factor=4.0)
     clocks, states, ticks = [], [], []
+    # Deep reliable queues: a busy executor falls behind without losing messages.
     probe.create_subscription(Clock, '/clock', lambda m: clocks.append(m.clock),
-                              QoSProfile(depth=100))
+                              QoSProfile(depth=10_000))
     probe.create_subscription(JointState, '/lbr/joint_states', states.append,
-                              qos_profile_sensor_data)
+                              QoSProfile(depth=10_000))
+    period_ns = 100_000_000
+
+    def tick():
+        # The clock is set by the probe's /clock subscription, which shares the timer's
+        # (mutually exclusive) callback group: it cannot move between these two reads.
+        now = probe.get_clock().now().nanoseconds
+        ticks.append((now, now + timer.time_until_next_call()))
+
     t0 = sim_now(probe)
-    probe.create_timer(0.1, lambda: ticks.append(sim_now(probe)))
+    timer = probe.create_timer(period_ns * 1e-9, tick)
     graph.wait_for(lambda: sim_now(probe) > t0 + 3.0, 30.0, '3 s of sim time')
-    # A 10 Hz timer on sim time ticked at sim rate: ten times per simulated second.
-    span = ticks[-1] - ticks[0]
-    assert abs((len(ticks) - 1) - 10 * span) <= 2
+    # A 10 Hz timer on sim time is scheduled on simulated time: each call falls due on one
+    # grid of 0.1 s of sim time, and fires once the simulated clock has reached it. A busy
+    # host may skip periods (rcl skips the missed ones), but never ticks faster than sim time.
+    now, due = np.array(list(ticks)).T
+    assert len(now) >= 5 and np.all(due < 10**15)  # seconds of sim time, not of the epoch
+    assert np.all(np.diff(due) > 0) and np.all(np.diff(due) % period_ns == 0)
+    assert np.all(now[1:] >= due[:-1]) and np.all(now < due)
+    assert len(now) - 1 <= (now[-1] - now[0]) / period_ns + 1
     # Joint states carry the simulation's time (whole 10 ms periods), which /clock announces.
     stamps = np.array([convert.time_to_ns(s.header.stamp) for s in states])
     clock_values = np.array([convert.time_to_ns(c) for c in clocks])

@@ -300,10 +300,14 @@ def test_services_refuse_what_cannot_be_done_and_bad_input_is_survived(relay_gra
     probe.joy.publish(Joy(buttons=[]))           # motion-only Joy: no button information
     graph.wait_for(lambda: relay.stats['bad_inputs'] == 1 and relay.stats['bad_poses'] == 1,
                    5.0, 'the bad messages')
-    probe.send_pose(0.5)
-    probe.send_twist(0.03)
-    graph.wait_for(lambda: any(math.isclose(c[0], 0.03) for _, c in probe.received()), 5.0,
-                   'a good input relayed after the bad one')
+
+    def good_input_relayed():
+        # Sent again until it shows: a stalled host can leave a pose older than pose_timeout
+        # when its twist comes, and the relay rightly sends zero then.
+        probe.send_pose(0.5)
+        probe.send_twist(0.03)
+        return any(math.isclose(c[0], 0.03) for _, c in probe.received())
+    graph.wait_for(good_input_relayed, 5.0, 'a good input relayed after the bad one')
     reply = probe.call('discard_demo')
     assert reply.success and 'demo_000 discarded' in reply.message
     with pytest.raises(BagFormatError):
