@@ -150,13 +150,12 @@ def joint_state_from_cdr(data):
     u32, body = _U32[order], len(CDR_LE)
     try:
         sec, nanosec = _STAMP[order].unpack_from(data, body)
-        offset = 8 + 4 + u32.unpack_from(data, body + 8)[0]      # past the frame id
+        offset = _aligned(8 + 4 + u32.unpack_from(data, body + 8)[0], 4)  # past the frame id
+        (n_names,) = u32.unpack_from(data, body + offset)
+        offset += 4
         names = []
-        for k in range(-1, u32.unpack_from(data, body + _aligned(offset, 4))[0]):
+        for k in range(n_names):
             offset = _aligned(offset, 4)
-            if k < 0:       # the count itself
-                offset += 4
-                continue
             (length,) = u32.unpack_from(data, body + offset)
             end = body + offset + 4 + length
             if length < 1 or end > len(data) or data[end - 1] != 0:
